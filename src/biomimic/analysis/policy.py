@@ -1,0 +1,27 @@
+"""Load a trained run for evaluation: its task (with overrides) and its deterministic policy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from biomimic.learn.checkpoint import load_checkpoint
+from biomimic.learn.ppo import PPO
+from biomimic.learn.train import TrainConfig, load_run_config
+from biomimic.tasks.imitation import ImitationTask, make_task
+
+
+def load_policy(run_dir: Path, num_envs: int, episode_steps: int, seed: int,
+                checkpoint: str = "latest.pt") -> tuple[TrainConfig, ImitationTask, PPO]:
+    cfg = load_run_config(run_dir)
+    cfg.task.num_envs = num_envs
+    cfg.task.max_episode_steps = episode_steps
+    cfg.task.seed = seed
+    state = load_checkpoint(run_dir, checkpoint)
+    task = make_task(cfg.task)
+    ppo = PPO(task.obs_dim, task.act_dim, cfg.ppo)
+    ppo.load_state_dict(state["ppo"])
+    ppo.agent.eval()
+    torch.set_num_threads(cfg.torch_threads)
+    return cfg, task, ppo

@@ -1,0 +1,103 @@
+"""Scene building: a registered body placed in a world with a floor, light and camera, via MjSpec."""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from biomimic.bodies.registry import (
+    BodyInfo,
+    add_mimic_sites,
+    body_info,
+    degrees_of_freedom,
+    independent_joints,
+    muscle_ids,
+)
+
+
+@dataclass(frozen=True)
+class Floor:
+    """Level ground. Friction is MuJoCo's (sliding, torsional, rolling)."""
+
+    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+    size: float = 50.0
+
+
+def _add_environment(spec: mujoco.MjSpec, floor: Floor) -> None:
+    spec.add_texture(
+        name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        width=512, height=512, rgb1=[0.32, 0.36, 0.40], rgb2=[0.24, 0.27, 0.30],
+    )
+    spec.add_material(name="grid", textures=["", "grid"], texrepeat=[1, 1], texuniform=True, reflectance=0.05)
+    spec.worldbody.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[floor.size, floor.size, 0.05],
+        material="grid", friction=list(floor.friction), contype=1, conaffinity=1, condim=3,
+    )
+    spec.worldbody.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0.2, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                             diffuse=[0.7, 0.7, 0.7], castshadow=False)
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 720
+
+
+@dataclass
+class Body:
+    """A compiled body in its scene, with the indices tasks and simulators use."""
+
+    info: BodyInfo
+    model: mujoco.MjModel
+
+    def __post_init__(self) -> None:
+        m = self.model
+        self.name = self.info.name
+        self.muscles = muscle_ids(m)
+        self.mimic_site_ids = np.array([m.site(n).id for n, _ in self.info.mimic_sites], dtype=np.int64)
+        self.root_body_id = m.body(self.info.root_body).id
+        self.foot_sensor_adr = np.array(
+            [m.sensor_adr[m.sensor(n).id] for n in self.info.foot_sensors], dtype=np.int64
+        )
+        self.joints = independent_joints(m)
+        self.dof = degrees_of_freedom(m)
+        self.mass = float(m.body_subtreemass[0])
+        self.control_substeps = max(1, round(0.01 / m.opt.timestep))
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [self.model.joint(j).name for j in range(self.model.njnt)]
+
+    @property
+    def muscle_names(self) -> list[str]:
+        return [self.model.actuator(i).name for i in self.muscles]
+
+    def summary(self) -> dict:
+        m = self.model
+        return {
+            "name": self.name,
+            "dof": self.dof,
+            "nq": m.nq,
+            "nv": m.nv,
+            "joints": len(self.joints),
+            "muscles": len(self.muscles),
+            "actuators": m.nu,
+            "mass_kg": round(self.mass, 1),
+            "mimic_sites": [n for n, _ in self.info.mimic_sites],
+            "description": self.info.description,
+        }
+
+
+def build_spec(name: str, floor: Floor | None = None) -> mujoco.MjSpec:
+    info = body_info(name)
+    spec = info.build()
+    add_mimic_sites(spec, info)
+    _add_environment(spec, floor or Floor())
+    return spec
+
+
+@functools.lru_cache(maxsize=8)
+def load_body(name: str, floor: Floor | None = None) -> Body:
+    """Build and compile a body in its scene (cached: compiling the full body takes a second)."""
+    info = body_info(name)
+    return Body(info=info, model=build_spec(name, floor).compile())

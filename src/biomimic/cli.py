@@ -1,0 +1,197 @@
+"""The `biomimic` command. Every subcommand takes --help."""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated
+
+import tyro
+
+from biomimic.benchmark import BenchConfig
+from biomimic.errors import BioMimicError
+from biomimic.learn.train import TrainConfig
+
+
+@dataclass
+class Train:
+    """Train a muscle-driven tracking policy with PPO (default: legs22 tracking the bundled walk on the CPU)."""
+
+    config: Annotated[TrainConfig, tyro.conf.arg(name="")] = field(default_factory=TrainConfig)
+    resume: Path | None = None
+    """Continue a killed or finished run from its last checkpoint (its own config is used)."""
+    total_steps: int | None = None
+    """With --resume: a new total step count to train up to."""
+
+    def execute(self) -> None:
+        from biomimic.learn.train import resume, train
+
+        run_dir = resume(self.resume, self.total_steps) if self.resume else train(self.config)
+        print(f"run folder: {run_dir}")
+
+
+@dataclass
+class Eval:
+    """Evaluate a run's policy deterministically; print and write eval.json in the run folder."""
+
+    run: tyro.conf.Positional[Path]
+    num_envs: int = 16
+    episode_steps: int = 500
+    """Control steps per evaluation episode (100 per second)."""
+    seed: int = 1234
+    checkpoint: str = "latest.pt"
+    out: Path | None = None
+
+    def execute(self) -> None:
+        from biomimic.analysis.evaluate import evaluate, write_eval
+
+        result = evaluate(self.run, self.num_envs, self.episode_steps, self.seed, self.checkpoint)
+        path = write_eval(result, self.out or self.run / "eval.json")
+        print(json.dumps(result, indent=2))
+        print(f"written: {path}")
+
+
+@dataclass
+class Render:
+    """Write an MP4 of a run's policy with its reference motion as a ghost beside it."""
+
+    run: tyro.conf.Positional[Path]
+    out: Path | None = None
+    seconds: float = 6.0
+    width: int = 960
+    height: int = 540
+    seed: int = 0
+    checkpoint: str = "latest.pt"
+
+    def execute(self) -> None:
+        from biomimic.analysis.render import render
+
+        path = render(self.run, self.out or self.run / "policy.mp4", self.seconds, self.width, self.height,
+                      seed=self.seed, checkpoint=self.checkpoint)
+        print(f"written: {path}")
+
+
+@dataclass
+class Plot:
+    """Plot a run's learning curves (episode length, reward, tracking errors) to PNG."""
+
+    run: tyro.conf.Positional[Path]
+    out: Path | None = None
+
+    def execute(self) -> None:
+        from biomimic.analysis.plots import plot_learning_curves
+
+        print(f"written: {plot_learning_curves(self.run, self.out)}")
+
+
+@dataclass
+class Bodies:
+    """List the registered bodies with their DoF, joints, muscles, actuators, mass and mimic sites."""
+
+    json: bool = False
+
+    def execute(self) -> None:
+        from biomimic.bodies import BODIES, load_body
+
+        rows = [load_body(name).summary() for name in BODIES]
+        if self.json:
+            print(json.dumps(rows, indent=2))
+            return
+        print(f"{'body':12s} {'DoF':>4s} {'joints':>6s} {'nq':>4s} {'nv':>4s} {'muscles':>7s} {'actuators':>9s} "
+              f"{'mass kg':>7s}  mimic sites")
+        for r in rows:
+            print(f"{r['name']:12s} {r['dof']:4d} {r['joints']:6d} {r['nq']:4d} {r['nv']:4d} {r['muscles']:7d} "
+                  f"{r['actuators']:9d} {r['mass_kg']:7.1f}  {len(r['mimic_sites'])}: {', '.join(r['mimic_sites'])}")
+        print("DoF counts independent coordinates (a free joint is 6); joints driven by equality "
+              "constraints (knee translations, moving muscle via-points) are not counted.")
+
+
+@dataclass
+class Bench:
+    """Throughput: raw MuJoCo batched stepping vs BioMimic environment vs training, with ratios."""
+
+    config: Annotated[BenchConfig, tyro.conf.arg(name="")] = field(default_factory=BenchConfig)
+
+    def execute(self) -> None:
+        import csv
+
+        from biomimic.benchmark import run_benchmark
+
+        rows = run_benchmark(self.config)
+        if self.config.out:
+            keys = sorted({k for r in rows for k in r}, key=lambda k: list(rows[-1]).index(k) if k in rows[-1] else 99)
+            with open(self.config.out, "w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=keys)
+                writer.writeheader()
+                writer.writerows(rows)
+
+
+@dataclass
+class MotionInfo:
+    """Validate a motion file (against its body) and print its summary and contact quality."""
+
+    path: tyro.conf.Positional[Path]
+
+    def execute(self) -> None:
+        from biomimic.bodies import load_body
+        from biomimic.motion import Motion
+        from biomimic.motion.quality import contact_quality
+
+        motion = Motion.load(self.path)
+        body = load_body(motion.body)
+        motion.check_body(body.model)
+        summary = {"body": motion.body, "fps": motion.fps, "frames": motion.num_frames,
+                   "duration_s": round(motion.duration, 3), "cyclic": motion.cyclic}
+        if body.info.free_root:
+            summary["contact_quality"] = contact_quality(body.model, motion.qpos, body.info.forward_axis).as_dict()
+        summary["metadata"] = motion.metadata
+        print(json.dumps(summary, indent=2))
+
+
+@dataclass
+class BuildWalk:
+    """Rebuild the bundled level-walking reference for a body from the measured gait cycle."""
+
+    body: str = "legs22"
+    out: Path | None = None
+    duration: float = 6.0
+    speed: float = 1.25
+
+    def execute(self) -> None:
+        from biomimic.motion.gait_reference import build_walk
+        from biomimic.motion.library import bundled_motion_path
+
+        motion = build_walk(self.body, duration=self.duration, speed=self.speed)
+        path = motion.save(self.out or bundled_motion_path(self.body))
+        print(json.dumps({k: v for k, v in motion.metadata.items() if k != "source"}, indent=2))
+        print(f"written: {path}")
+
+
+COMMANDS = {
+    "train": Train,
+    "eval": Eval,
+    "render": Render,
+    "plot": Plot,
+    "bodies": Bodies,
+    "bench": Bench,
+    "motion-info": MotionInfo,
+    "build-walk": BuildWalk,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    command = tyro.extras.subcommand_cli_from_dict(
+        COMMANDS, args=argv, description="BioMimic: muscle-driven motion imitation."
+    )
+    try:
+        command.execute()
+    except BioMimicError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

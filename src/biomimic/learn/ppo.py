@@ -1,0 +1,156 @@
+"""PPO with GAE, in the spirit of CleanRL: one readable loop over a batched torch environment."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+
+from biomimic.learn.networks import ActorCritic
+from biomimic.learn.normalizer import RunningNormalizer
+
+
+@dataclass
+class PPOConfig:
+    total_steps: int = 3_000_000
+    """Environment steps (summed over environments) to train for."""
+    rollout_steps: int = 32
+    """Steps per environment between updates (MuscleMimic's public config: 20)."""
+    epochs: int = 4
+    minibatches: int = 4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip: float = 0.2
+    value_clip: float = 0.2
+    value_coef: float = 1.0
+    entropy_coef: float = 0.0
+    max_grad_norm: float = 1.0
+    learning_rate: float = 3e-4
+    lr_schedule: Literal["constant", "linear", "adaptive"] = "adaptive"
+    """'adaptive' scales the learning rate to keep the policy KL near `desired_kl` (as rsl_rl)."""
+    desired_kl: float = 0.01
+    width: int = 256
+    blocks: int = 2
+    init_log_std: float = -0.5
+    normalize_obs: bool = True
+
+
+@dataclass
+class Rollout:
+    obs: torch.Tensor  # (T, N, obs) normalized
+    actions: torch.Tensor
+    logprobs: torch.Tensor
+    values: torch.Tensor
+    rewards: torch.Tensor
+    dones: torch.Tensor  # episode ended after this step (terminated or truncated)
+
+
+class PPO:
+    def __init__(self, obs_dim: int, act_dim: int, cfg: PPOConfig):
+        self.cfg = cfg
+        self.agent = ActorCritic(obs_dim, act_dim, cfg.width, cfg.blocks, cfg.init_log_std)
+        self.normalizer = RunningNormalizer(obs_dim)
+        self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.learning_rate, eps=1e-5)
+        self.learning_rate = cfg.learning_rate
+
+    def normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.normalizer(obs) if self.cfg.normalize_obs else obs
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        nobs = self.normalize(obs)
+        dist = self.agent.distribution(nobs)
+        action = dist.sample()
+        return nobs, action, dist.log_prob(action).sum(-1), self.agent.value(nobs)
+
+    @torch.no_grad()
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.agent.value(self.normalize(obs))
+
+    @torch.no_grad()
+    def act_deterministic(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.agent.act_deterministic(self.normalize(obs))
+
+    @torch.no_grad()
+    def advantages(self, r: Rollout, last_value: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        cfg = self.cfg
+        adv = torch.zeros_like(r.rewards)
+        gae = torch.zeros_like(last_value)
+        for t in reversed(range(r.rewards.shape[0])):
+            next_value = last_value if t == r.rewards.shape[0] - 1 else r.values[t + 1]
+            not_done = 1.0 - r.dones[t]
+            delta = r.rewards[t] + cfg.gamma * next_value * not_done - r.values[t]
+            gae = delta + cfg.gamma * cfg.gae_lambda * not_done * gae
+            adv[t] = gae
+        return adv, adv + r.values
+
+    def set_progress(self, fraction: float) -> None:
+        if self.cfg.lr_schedule == "linear":
+            self.learning_rate = self.cfg.learning_rate * max(0.0, 1.0 - fraction)
+            for group in self.optimizer.param_groups:
+                group["lr"] = self.learning_rate
+
+    def update(self, r: Rollout, last_value: torch.Tensor) -> dict[str, float]:
+        cfg = self.cfg
+        adv, returns = self.advantages(r, last_value)
+        obs, actions = r.obs.flatten(0, 1), r.actions.flatten(0, 1)
+        old_logp, old_values = r.logprobs.flatten(), r.values.flatten()
+        adv, returns = adv.flatten(), returns.flatten()
+        batch = obs.shape[0]
+        mb_size = batch // cfg.minibatches
+        stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_fraction": 0.0}
+        updates = 0
+        for _ in range(cfg.epochs):
+            perm = torch.randperm(batch)
+            for start in range(0, mb_size * cfg.minibatches, mb_size):
+                idx = perm[start : start + mb_size]
+                dist = self.agent.distribution(obs[idx])
+                logp = dist.log_prob(actions[idx]).sum(-1)
+                log_ratio = logp - old_logp[idx]
+                ratio = log_ratio.exp()
+                mb_adv = adv[idx]
+                mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
+                policy_loss = torch.max(-mb_adv * ratio, -mb_adv * ratio.clamp(1 - cfg.clip, 1 + cfg.clip)).mean()
+                value = self.agent.value(obs[idx])
+                value_clipped = old_values[idx] + (value - old_values[idx]).clamp(-cfg.value_clip, cfg.value_clip)
+                value_loss = 0.5 * torch.max((value - returns[idx]).square(),
+                                             (value_clipped - returns[idx]).square()).mean()
+                entropy = dist.entropy().sum(-1).mean()
+                loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.agent.parameters(), cfg.max_grad_norm)
+                self.optimizer.step()
+                with torch.no_grad():
+                    approx_kl = ((ratio - 1) - log_ratio).mean().item()
+                    stats["policy_loss"] += policy_loss.item()
+                    stats["value_loss"] += value_loss.item()
+                    stats["entropy"] += entropy.item()
+                    stats["approx_kl"] += approx_kl
+                    stats["clip_fraction"] += ((ratio - 1).abs() > cfg.clip).float().mean().item()
+                updates += 1
+                if cfg.lr_schedule == "adaptive":
+                    if approx_kl > 2.0 * cfg.desired_kl:
+                        self.learning_rate = max(1e-5, self.learning_rate / 1.5)
+                    elif 0.0 < approx_kl < cfg.desired_kl / 2.0:
+                        self.learning_rate = min(1e-2, self.learning_rate * 1.5)
+                    for group in self.optimizer.param_groups:
+                        group["lr"] = self.learning_rate
+        out = {k: v / max(1, updates) for k, v in stats.items()}
+        out["learning_rate"] = self.learning_rate
+        out["action_std"] = self.agent.log_std.exp().mean().item()
+        return out
+
+    def state_dict(self) -> dict:
+        return {"agent": self.agent.state_dict(), "normalizer": self.normalizer.state_dict(),
+                "optimizer": self.optimizer.state_dict(), "learning_rate": self.learning_rate}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.agent.load_state_dict(state["agent"])
+        self.normalizer.load_state_dict(state["normalizer"])
+        if "optimizer" in state:
+            self.optimizer.load_state_dict(state["optimizer"])
+        self.learning_rate = state.get("learning_rate", self.learning_rate)
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate

@@ -1,0 +1,104 @@
+"""Kinematic helpers over a model and a batch of poses: coupled joints, sites, foot contact points."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+
+def apply_joint_equalities(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+    """Set every joint driven by a joint-equality constraint from its driver, in place.
+
+    MuJoCo's joint coupling is `y - y0 = a0 + a1 (x - x0) + ... + a4 (x - x0)^4` with y0, x0
+    the joints' qpos0. Knee translations and moving muscle via-points are coupled this way, so a
+    pose that sets only the anatomical angles must complete them to be consistent.
+    """
+    for i in range(model.neq):
+        if model.eq_type[i] != mujoco.mjtEq.mjEQ_JOINT or not model.eq_active0[i]:
+            continue
+        y_adr = model.jnt_qposadr[model.eq_obj1id[i]]
+        coef = model.eq_data[i, :5]
+        if model.eq_obj2id[i] < 0:
+            qpos[..., y_adr] = model.qpos0[y_adr] + coef[0]
+            continue
+        x_adr = model.jnt_qposadr[model.eq_obj2id[i]]
+        dx = qpos[..., x_adr] - model.qpos0[x_adr]
+        qpos[..., y_adr] = model.qpos0[y_adr] + np.polyval(coef[::-1], dx)
+    return qpos
+
+
+def site_poses(model: mujoco.MjModel, qpos: np.ndarray, site_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (T, S, 3) and rotation matrices (T, S, 3, 3) of `site_ids` per pose."""
+    data = mujoco.MjData(model)
+    pos = np.empty((qpos.shape[0], len(site_ids), 3))
+    mat = np.empty((qpos.shape[0], len(site_ids), 3, 3))
+    for t, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        pos[t] = data.site_xpos[site_ids]
+        mat[t] = data.site_xmat[site_ids].reshape(-1, 3, 3)
+    return pos, mat
+
+
+def site_positions(model: mujoco.MjModel, qpos: np.ndarray, site_ids: np.ndarray) -> np.ndarray:
+    """World positions (T, S, 3) of `site_ids` for each pose in `qpos` (T, nq)."""
+    return site_poses(model, qpos, site_ids)[0]
+
+
+def collision_geoms(model: mujoco.MjModel, body_prefixes: tuple[str, ...]) -> np.ndarray:
+    """Colliding geoms on bodies whose names start with one of `body_prefixes`."""
+    ids = [
+        g
+        for g in range(model.ngeom)
+        if (model.geom_contype[g] or model.geom_conaffinity[g])
+        and model.body(model.geom_bodyid[g]).name.startswith(body_prefixes)
+    ]
+    return np.array(ids, dtype=np.int64)
+
+
+def lowest_local_point(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.ndarray:
+    """The point of `geom`'s surface lowest in the world, in the geom's own frame."""
+    R = data.geom_xmat[geom].reshape(3, 3)
+    down_local = R.T @ np.array([0.0, 0.0, -1.0])
+    size = model.geom_size[geom]
+    gtype = int(model.geom_type[geom])
+    if gtype == mujoco.mjtGeom.mjGEOM_MESH:
+        mesh = model.geom_dataid[geom]
+        adr, num = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+        verts = model.mesh_vert[adr : adr + num]
+        return verts[np.argmax(verts @ down_local)].astype(np.float64)
+    if gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return size[0] * down_local
+    if gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        end = np.array([0.0, 0.0, size[1] * np.sign(down_local[2] or 1.0)])
+        return end + size[0] * down_local
+    if gtype == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+        s2 = size**2
+        return s2 * down_local / np.sqrt(np.sum(s2 * down_local**2))
+    if gtype == mujoco.mjtGeom.mjGEOM_BOX:
+        return size * np.sign(down_local)
+    raise ValueError(f"geom type {gtype} not supported as a foot contact geom")
+
+
+def sole_samples(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.ndarray:
+    """World points covering the underside of a foot geom: mesh vertices, or surface samples of a
+    primitive (the lowest point of each sphere along a capsule, a grid over an ellipsoid)."""
+    R, c = data.geom_xmat[geom].reshape(3, 3), data.geom_xpos[geom]
+    gtype, size = int(model.geom_type[geom]), model.geom_size[geom]
+    if gtype == mujoco.mjtGeom.mjGEOM_MESH:
+        mesh = model.geom_dataid[geom]
+        verts = model.mesh_vert[model.mesh_vertadr[mesh] : model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
+        return c + verts @ R.T
+    if gtype in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE):
+        half = size[1] if gtype == mujoco.mjtGeom.mjGEOM_CAPSULE else 0.0
+        axis = np.stack([np.zeros(5), np.zeros(5), np.linspace(-half, half, 5)], axis=1)
+        return c + axis @ R.T - np.array([0.0, 0.0, size[0]])
+    if gtype == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+        theta, phi = np.meshgrid(np.linspace(0, np.pi, 13), np.linspace(0, 2 * np.pi, 24, endpoint=False))
+        local = np.stack([size[0] * np.sin(theta) * np.cos(phi), size[1] * np.sin(theta) * np.sin(phi),
+                          size[2] * np.cos(theta)], axis=-1).reshape(-1, 3)
+        return c + local @ R.T
+    if gtype == mujoco.mjtGeom.mjGEOM_BOX:
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size
+        return c + corners @ R.T
+    raise ValueError(f"geom type {gtype} not supported as a foot contact geom")

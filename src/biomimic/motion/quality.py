@@ -1,0 +1,130 @@
+"""Ground-contact quality of a motion: penetration, floating support and stance-foot sliding."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import mujoco
+import numpy as np
+
+from biomimic.motion.kinematics import collision_geoms, lowest_local_point
+
+FOOT_BODIES = {"right": ("calcn_r", "toes_r", "talus_r"), "left": ("calcn_l", "toes_l", "talus_l")}
+
+
+@dataclass
+class FootTrack:
+    """Per frame and foot: the lowest point's height and the geom/local point that holds it."""
+
+    height: np.ndarray  # (T, feet)
+    point: np.ndarray  # (T, feet, 3) world position of the lowest point
+    geom: np.ndarray  # (T, feet) geom index of the lowest point
+    local: np.ndarray  # (T, feet, 3) that point in its geom's frame
+
+
+def track_feet(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[FootTrack, list[np.ndarray], np.ndarray, np.ndarray]:
+    """Lowest foot points per frame; also returns foot geoms and their world poses per frame."""
+    feet = [collision_geoms(model, prefixes) for prefixes in FOOT_BODIES.values()]
+    all_geoms = np.concatenate(feet)
+    data = mujoco.MjData(model)
+    T = qpos.shape[0]
+    xpos = np.empty((T, len(all_geoms), 3))
+    xmat = np.empty((T, len(all_geoms), 3, 3))
+    track = FootTrack(
+        height=np.empty((T, 2)), point=np.empty((T, 2, 3)), geom=np.empty((T, 2), dtype=np.int64),
+        local=np.empty((T, 2, 3)),
+    )
+    for t in range(T):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(model, data)
+        xpos[t] = data.geom_xpos[all_geoms]
+        xmat[t] = data.geom_xmat[all_geoms].reshape(-1, 3, 3)
+        for f, geoms in enumerate(feet):
+            best = None
+            for g in geoms:
+                local = lowest_local_point(model, data, g)
+                world = data.geom_xpos[g] + data.geom_xmat[g].reshape(3, 3) @ local
+                if best is None or world[2] < best[2][2]:
+                    best = (g, local, world)
+            track.geom[t, f], track.local[t, f], track.point[t, f] = best[0], best[1], best[2]
+            track.height[t, f] = best[2][2]
+    return track, feet, xpos, xmat
+
+
+def sole_markers(model: mujoco.MjModel, forward_axis: np.ndarray) -> dict[str, list[tuple[int, np.ndarray]]]:
+    """Heel and toe markers per foot: the rearmost and foremost points of the sole at qpos0,
+    as (body id, position in that body's frame). Used to pin contacts and to measure skating."""
+    from biomimic.motion.kinematics import sole_samples
+
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    fwd = np.asarray(forward_axis, dtype=np.float64)
+    markers = {}
+    for side, prefixes in FOOT_BODIES.items():
+        points, owners = [], []
+        for g in collision_geoms(model, prefixes):
+            pts = sole_samples(model, data, g)
+            points.append(pts)
+            owners += [int(model.geom_bodyid[g])] * len(pts)
+        points, owners = np.concatenate(points), np.array(owners)
+        sole = np.flatnonzero(points[:, 2] < points[:, 2].min() + 0.003)
+        along = points[sole] @ fwd
+        markers[side] = []
+        for i in (sole[np.argmin(along)], sole[np.argmax(along)]):
+            b = owners[i]
+            markers[side].append((int(b), data.xmat[b].reshape(3, 3).T @ (points[i] - data.xpos[b])))
+    return markers
+
+
+@dataclass
+class ContactQuality:
+    max_penetration_m: float  # deepest any foot goes below the floor
+    max_support_float_m: float  # highest the lower foot is above the floor (walking has no flight)
+    max_stance_float_m: float  # highest a foot in stance is above the floor
+    max_stance_slide_m: float  # furthest a heel or toe marker moves while it touches the floor
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def contact_quality(
+    model: mujoco.MjModel, qpos: np.ndarray, forward_axis: np.ndarray, stance: np.ndarray | None = None,
+    contact_height: float = 0.01,
+) -> ContactQuality:
+    """Measure how well a walking motion respects a level floor at z = 0.
+
+    `stance` (T, 2: right, left) marks the frames each foot is in stance, e.g. from the gait
+    events of the source data; without it a foot is in stance while its lowest point is within
+    `contact_height` of the floor. Sliding is foot skate as gait labs measure it: while a heel or
+    toe marker is in stance and within `contact_height` of the floor, how far it moves from where
+    it touched down.
+    """
+    track, _, _, _ = track_feet(model, qpos)
+    if stance is None:
+        stance = track.height < contact_height
+    markers = sole_markers(model, forward_axis)
+    data = mujoco.MjData(model)
+    marker_pos = np.empty((qpos.shape[0], 2, 2, 3))
+    for t in range(qpos.shape[0]):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(model, data)
+        for f, side in enumerate(FOOT_BODIES):
+            for k, (b, local) in enumerate(markers[side]):
+                marker_pos[t, f, k] = data.xpos[b] + data.xmat[b].reshape(3, 3) @ local
+    slide_max = 0.0
+    for f in range(2):
+        for k in range(2):
+            touch = None
+            for t in range(qpos.shape[0]):
+                if stance[t, f] and marker_pos[t, f, k, 2] < contact_height:
+                    if touch is None:
+                        touch = marker_pos[t, f, k, :2]
+                    slide_max = max(slide_max, float(np.linalg.norm(marker_pos[t, f, k, :2] - touch)))
+                else:
+                    touch = None
+    return ContactQuality(
+        max_penetration_m=float(max(0.0, -track.height.min())),
+        max_support_float_m=float(max(0.0, track.height.min(axis=1).max())),
+        max_stance_float_m=float(max(0.0, np.where(stance, track.height, 0.0).max())),
+        max_stance_slide_m=slide_max,
+    )

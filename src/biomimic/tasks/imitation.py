@@ -1,0 +1,210 @@
+"""MuscleMimic-style motion tracking as a batched vector environment.
+
+Interface (rsl_rl-like, all torch, one row per environment):
+    obs = task.reset()
+    obs, reward, terminated, truncated, info = task.step(action)
+Environments that end are reset inside `step` (reference state initialization at a random
+phase); `info["final_obs"]` holds the observation before that reset, for bootstrapping the
+value of truncated episodes. Actions are muscle excitations: `ctrl = clip(0.5 + 0.5 a, 0, 1)`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from biomimic.bodies import Body, load_body
+from biomimic.motion.library import load_motion
+from biomimic.sim import MujocoCPUSimulator, SimState, Simulator
+from biomimic.tasks.geometry import heading_rotation, quat_to_mat, rotation_angle, to_frame
+from biomimic.tasks.reference import ReferenceFrame, ReferenceTrajectory
+from biomimic.tasks.rewards import RewardScales, RewardWeights, mean_sq, mean_sq_norm, tracking_reward
+
+
+@dataclass
+class ImitationConfig:
+    body: str = "legs22"
+    """Registered body name (see `biomimic bodies`)."""
+    motion: str = "walk"
+    """Path to a .npz Motion, or 'walk' for the body's bundled level walk."""
+    num_envs: int = 64
+    nthread: int = 0
+    """MuJoCo threads (0: all cores)."""
+    future_steps: tuple[int, ...] = (1, 4, 10)
+    """Reference frames ahead (in control steps) given to the policy."""
+    max_episode_steps: int = 1000
+    site_deviation_threshold: float = 0.3
+    """Terminate when the mean site deviation relative to the pelvis exceeds this (m). The public
+    full-body config uses 1.0 for training; leg-only bodies span less, so the default is tighter."""
+    root_deviation_threshold: float = 0.4
+    """Terminate when the root is further than this from the reference root (m)."""
+    weights: RewardWeights = field(default_factory=RewardWeights)
+    scales: RewardScales = field(default_factory=RewardScales)
+    seed: int = 0
+
+
+class ImitationTask:
+    def __init__(self, cfg: ImitationConfig, sim: Simulator | None = None, body: Body | None = None):
+        self.cfg = cfg
+        self.body = body or load_body(cfg.body)
+        model = self.body.model
+        self.sim = sim or MujocoCPUSimulator(model, cfg.num_envs, self.body.control_substeps,
+                                             self.body.mimic_site_ids, nthread=cfg.nthread)
+        self.num_envs = self.sim.num_envs
+        self.device = self.sim.device
+        self.dt = self.sim.control_dt
+        self.ref = ReferenceTrajectory(load_motion(cfg.motion, cfg.body), model, self.body.mimic_site_ids,
+                                       self.dt, self.device)
+        self.free_root = self.ref.free_root
+        hinge = [j for j in self.body.joints if model.jnt_type[j] in (2, 3)]  # slide, hinge
+        self.joint_qadr = torch.as_tensor(model.jnt_qposadr[hinge], device=self.device)
+        self.joint_vadr = torch.as_tensor(model.jnt_dofadr[hinge], device=self.device)
+        self.foot_adr = torch.as_tensor(self.body.foot_sensor_adr, device=self.device)
+        self.forward_axis = torch.as_tensor(self.body.info.forward_axis, dtype=torch.float32, device=self.device)
+        self.future = torch.as_tensor(cfg.future_steps, device=self.device)
+        self.act_dim = model.nu
+        self.generator = torch.Generator(device="cpu").manual_seed(cfg.seed)
+        n = self.num_envs
+        self.start = torch.zeros(n, dtype=torch.long, device=self.device)
+        self.t = torch.zeros(n, dtype=torch.long, device=self.device)
+        self.prev_action = torch.zeros(n, self.act_dim, device=self.device)
+        self.prev_rel = torch.zeros(n, len(self.body.mimic_site_ids), 3, device=self.device)
+        self.episode_return = torch.zeros(n, device=self.device)
+        self.obs_dim = 0
+        self.obs_dim = self.reset().shape[1]
+
+    # --- frames ---------------------------------------------------------------------------
+    def _root(self, qpos: torch.Tensor, site_pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Root position and world-to-heading rotation, for sim or reference (leading dims N)."""
+        if not self.free_root:
+            eye = torch.eye(3, device=self.device).expand(qpos.shape[0], 3, 3)
+            return torch.zeros(qpos.shape[0], 3, device=self.device), eye
+        return site_pos[:, 0], heading_rotation(quat_to_mat(qpos[:, 3:7]), self.forward_axis)
+
+    def _relative_sites(self, qpos: torch.Tensor, site_pos: torch.Tensor) -> torch.Tensor:
+        root, heading = self._root(qpos, site_pos)
+        return to_frame(heading, site_pos - root.unsqueeze(1))
+
+    # --- reset ----------------------------------------------------------------------------
+    def _sample_starts(self, count: int) -> torch.Tensor:
+        span = self.ref.num_frames if self.ref.cyclic else max(1, self.ref.num_frames - 1 - int(self.future.max()) - 10)
+        return torch.randint(0, span, (count,), generator=self.generator).to(self.device)
+
+    def _reset_envs(self, ids: torch.Tensor) -> None:
+        if len(ids) == 0:
+            return
+        start = self._sample_starts(len(ids))
+        frame = self.ref.at(start)
+        self.sim.reset(ids, frame.qpos, frame.qvel, None)
+        self.start[ids] = start
+        self.t[ids] = 0
+        self.prev_action[ids] = 0.0
+        self.episode_return[ids] = 0.0
+        prev = self.ref.at(start - 1)
+        self.prev_rel[ids] = self._relative_sites(prev.qpos, prev.site_pos)
+
+    def reset(self) -> torch.Tensor:
+        self._reset_envs(torch.arange(self.num_envs, device=self.device))
+        return self._observe(self.sim.state())
+
+    # --- observation ----------------------------------------------------------------------
+    def _observe(self, s: SimState) -> torch.Tensor:
+        n = self.num_envs
+        root, heading = self._root(s.qpos, s.site_pos)
+        parts = []
+        if self.free_root:
+            root_mat = quat_to_mat(s.qpos[:, 3:7])
+            gravity = (root_mat.transpose(1, 2) @ torch.tensor([0.0, 0.0, -1.0], device=self.device))
+            parts += [s.qpos[:, 2:3], gravity, to_frame(heading, s.qvel[:, :3]), s.qvel[:, 3:6]]
+        parts += [s.qpos[:, self.joint_qadr], 0.1 * s.qvel[:, self.joint_vadr]]
+        parts += [s.muscle_length, 0.1 * s.muscle_velocity, 1e-3 * s.muscle_force, s.act]
+        sim_rel = to_frame(heading, s.site_pos - root.unsqueeze(1))
+        frames = self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0)  # (N, K)
+        fut = self.ref.at(frames)
+        k = len(self.cfg.future_steps)
+        f_qpos, f_sites = fut.qpos.flatten(0, 1), fut.site_pos.flatten(0, 1)
+        ref_rel = self._relative_sites(f_qpos, f_sites).reshape(n, k, -1, 3)
+        ref_root, _ = self._root(f_qpos, f_sites)
+        ref_root_local = to_frame(heading, ref_root.reshape(n, k, 3) - root.unsqueeze(1))
+        parts += [
+            ref_rel.flatten(1),
+            (ref_rel - sim_rel.unsqueeze(1)).flatten(1),
+            ref_root_local.flatten(1),
+            fut.qpos[:, :, self.joint_qadr].flatten(1),
+            self.prev_action,
+        ]
+        if len(self.foot_adr):
+            parts.append(torch.log1p(s.sensordata[:, self.foot_adr].clamp_min(0.0) / 100.0))
+        return torch.cat(parts, dim=1)
+
+    # --- reward and termination -----------------------------------------------------------
+    def _errors(self, s: SimState, ref: ReferenceFrame) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]:
+        sim_rel = self._relative_sites(s.qpos, s.site_pos)
+        ref_rel = self._relative_sites(ref.qpos, ref.site_pos)
+        _, heading = self._root(s.qpos, s.site_pos)
+        ref_prev = self.ref.at(self.start + self.t - 1)
+        ref_rel_vel = (ref_rel - self._relative_sites(ref_prev.qpos, ref_prev.site_pos)) / self.dt
+        sim_rel_vel = (sim_rel - self.prev_rel) / self.dt
+        self.prev_rel = sim_rel
+        errors = {
+            "qpos": mean_sq(s.qpos[:, self.joint_qadr], ref.qpos[:, self.joint_qadr]),
+            "qvel": mean_sq(s.qvel[:, self.joint_vadr], ref.qvel[:, self.joint_vadr]),
+            "root_pos": (s.qpos[:, :3] - ref.qpos[:, :3]).square().sum(1) if self.free_root else 0 * s.qpos[:, 0],
+            "root_vel": (s.qvel[:, :3] - ref.qvel[:, :3]).square().sum(1) if self.free_root else 0 * s.qpos[:, 0],
+            "site_pos": mean_sq_norm(sim_rel, ref_rel),
+            "site_ori": rotation_angle(s.site_mat, ref.site_mat).square().mean(1),
+            "site_vel": mean_sq_norm(sim_rel_vel, ref_rel_vel),
+        }
+        site_dev = (sim_rel - ref_rel).norm(dim=-1).mean(1)
+        root_dev = (s.site_pos[:, 0] - ref.site_pos[:, 0]).norm(dim=-1) if self.free_root else 0 * site_dev
+        return errors, site_dev, root_dev
+
+    # --- step -----------------------------------------------------------------------------
+    def step(self, action: torch.Tensor):
+        ctrl = (0.5 + 0.5 * action).clamp(0.0, 1.0)
+        unstable = self.sim.step(ctrl)
+        self.prev_action = ctrl
+        self.t += 1
+        s = self.sim.state()
+        ref = self.ref.at(self.start + self.t)
+        errors, site_dev, root_dev = self._errors(s, ref)
+        reward, terms = tracking_reward(errors, self.cfg.weights, self.cfg.scales)
+        failed = (site_dev > self.cfg.site_deviation_threshold) | (root_dev > self.cfg.root_deviation_threshold)
+        terminated = failed | unstable
+        reward = torch.where(unstable | ~torch.isfinite(reward), torch.zeros_like(reward), reward)
+        truncated = ~terminated & (self.t >= self.cfg.max_episode_steps)
+        if not self.ref.cyclic:
+            truncated |= ~terminated & (self.start + self.t + self.future.max() >= self.ref.num_frames - 1)
+        self.episode_return += reward
+        obs = self._observe(s)
+        obs = torch.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        done = terminated | truncated
+        info = {
+            "final_obs": obs,
+            "terms": {k: v.mean() for k, v in terms.items()},
+            "unstable": int(unstable.sum()),
+            "metrics": {  # per environment, for this step
+                "joint_error_deg": torch.rad2deg(errors["qpos"].sqrt()),
+                "joint_velocity_error_deg_s": torch.rad2deg(errors["qvel"].sqrt()),
+                "site_error_cm": 100 * site_dev,
+                "root_error_cm": 100 * root_dev,
+                "muscle_activation": s.act.mean(dim=1) if s.act.shape[1] else ctrl.mean(dim=1),
+            },
+            "episode_return": self.episode_return[done].clone(),
+            "episode_length": self.t[done].clone(),
+            "episode_success": truncated[done].clone(),
+        }
+        ids = torch.nonzero(done).flatten()
+        if len(ids):
+            self._reset_envs(ids)
+            obs = obs.clone()
+            obs[ids] = self._observe(self.sim.state())[ids]
+        return obs, reward, terminated, truncated, info
+
+
+def make_task(cfg: ImitationConfig) -> ImitationTask:
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    return ImitationTask(cfg)
