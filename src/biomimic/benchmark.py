@@ -26,8 +26,9 @@ from biomimic.tasks.imitation import ImitationConfig, make_task
 class BenchConfig:
     bodies: tuple[str, ...] = ("legs22", "myolegs", "myofullbody")
     batch_sizes: tuple[int, ...] = (16, 64, 128)
-    seconds: float = 5.0
-    """Measuring time per figure (after a warm-up)."""
+    seconds: float = 12.0
+    """Measuring time per figure, split over `rounds` alternating rounds."""
+    rounds: int = 4
     nthread: int = 0
     train: bool = True
     """Also measure training throughput (collection + PPO updates)."""
@@ -35,56 +36,85 @@ class BenchConfig:
     """Optional CSV path for the results."""
 
 
-def _time_loop(fn, seconds: float, warmup: int = 3) -> tuple[int, float]:
-    for _ in range(warmup):
-        fn()
+def _rate(fn, seconds: float, items_per_call: int) -> float:
     n, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
         fn()
         n += 1
-    return n, time.perf_counter() - start
+    return n * items_per_call / (time.perf_counter() - start)
 
 
-def raw_mujoco(body_name: str, num_envs: int, seconds: float, nthread: int) -> float:
-    body = load_body(body_name)
-    batch = mujoco.batch.Batch(body.model, num_envs, nthread=nthread, persistent=True)
-    ctrl = batch.bind("ctrl")
-    batch.reset()
-    rng = np.random.default_rng(0)
+class _Raw:
+    """Raw MuJoCo: the same batch stepping the simulator uses, random controls, nothing else."""
 
-    def step():
-        ctrl[:] = rng.random(ctrl.shape)
-        batch.step(nstep=body.control_substeps)
+    def __init__(self, body_name: str, num_envs: int, nthread: int):
+        body = load_body(body_name)
+        self.batch = mujoco.batch.Batch(body.model, num_envs, nthread=nthread, persistent=True)
+        self.ctrl = self.batch.bind("ctrl")
+        self.batch.reset()
+        self.substeps = body.control_substeps
+        self.rng = np.random.default_rng(0)
 
-    n, dt = _time_loop(step, seconds)
-    return n * num_envs / dt
-
-
-def environment(body_name: str, num_envs: int, seconds: float, nthread: int) -> float:
-    task = make_task(ImitationConfig(body=body_name, num_envs=num_envs, nthread=nthread))
-    task.reset()
-    gen = torch.Generator().manual_seed(0)
-    n, dt = _time_loop(lambda: task.step(torch.rand(num_envs, task.act_dim, generator=gen) * 2 - 1), seconds)
-    return n * num_envs / dt
+    def __call__(self) -> None:
+        self.ctrl[:] = self.rng.random(self.ctrl.shape)
+        self.batch.step(nstep=self.substeps)
 
 
-def training(body_name: str, num_envs: int, seconds: float, nthread: int, tmp: Path) -> float:
-    cfg = TrainConfig(task=ImitationConfig(body=body_name, num_envs=num_envs, nthread=nthread),
-                      ppo=PPOConfig(total_steps=10**12), runs_dir=str(tmp), run_name=f"{body_name}-{num_envs}",
-                      progress=False, checkpoint_every=10**9)
-    trainer = Trainer(cfg, tmp / cfg.run_name)
-    obs = trainer.task.reset()
-    state = {"obs": obs}
+class _Env:
+    """The imitation environment with random actions: physics, observations, reward, resets."""
 
-    def iteration():
+    def __init__(self, body_name: str, num_envs: int, nthread: int):
+        self.task = make_task(ImitationConfig(body=body_name, num_envs=num_envs, nthread=nthread))
+        self.task.reset()
+        self.gen = torch.Generator().manual_seed(0)
+
+    def __call__(self) -> None:
+        self.task.step(torch.rand(self.task.num_envs, self.task.act_dim, generator=self.gen) * 2 - 1)
+
+
+class _Train:
+    """One PPO iteration: rollout with policy inference, then the update."""
+
+    def __init__(self, body_name: str, num_envs: int, nthread: int, tmp: Path):
+        cfg = TrainConfig(task=ImitationConfig(body=body_name, num_envs=num_envs, nthread=nthread),
+                          ppo=PPOConfig(total_steps=10**12), runs_dir=str(tmp), run_name=f"{body_name}-{num_envs}",
+                          progress=False, checkpoint_every=10**9)
+        self.trainer = Trainer(cfg, tmp / cfg.run_name)
+        self.obs = self.trainer.task.reset()
+        self.steps = cfg.ppo.rollout_steps * num_envs
+
+    def __call__(self) -> None:
         stats = {"returns": [], "lengths": [], "success": [], "unstable": 0, "joint_error_deg": 0.0,
                  "site_error_cm": 0.0}
-        rollout, state["obs"], last_value = trainer._collect(state["obs"], stats)
-        trainer.ppo.update(rollout, last_value)
+        rollout, self.obs, last_value = self.trainer._collect(self.obs, stats)
+        self.trainer.ppo.update(rollout, last_value)
 
-    n, dt = _time_loop(iteration, seconds, warmup=1)
-    trainer.writer.close()
-    return n * cfg.ppo.rollout_steps * num_envs / dt
+
+def measure(body: str, num_envs: int, cfg: BenchConfig, tmp: Path) -> dict:
+    """Rates of raw, env and train, measured in alternating rounds so that drift in the
+    machine's speed affects all three alike; each figure is the median over rounds."""
+    subjects = {"raw": (_Raw(body, num_envs, cfg.nthread), 1, num_envs)}
+    if body in BUNDLED:
+        subjects["env"] = (_Env(body, num_envs, cfg.nthread), 1, num_envs)
+        if cfg.train:
+            trainer = _Train(body, num_envs, cfg.nthread, tmp)
+            subjects["train"] = (trainer, 0, trainer.steps)
+    for fn, _, _ in subjects.values():
+        fn()  # warm-up
+    rates: dict[str, list[float]] = {k: [] for k in subjects}
+    for _ in range(cfg.rounds):
+        for key, (fn, _, items) in subjects.items():
+            rates[key].append(_rate(fn, cfg.seconds / cfg.rounds, items))
+    row = {"body": body, "num_envs": num_envs}
+    raw = float(np.median(rates["raw"]))
+    row["raw_steps_per_s"] = raw
+    for key in ("env", "train"):
+        if key in rates:
+            row[f"{key}_steps_per_s"] = float(np.median(rates[key]))
+            row[f"{key}_ratio"] = row[f"{key}_steps_per_s"] / raw
+    if "train" in subjects:
+        subjects["train"][0].trainer.writer.close()
+    return row
 
 
 def run_benchmark(cfg: BenchConfig) -> list[dict]:
@@ -94,14 +124,7 @@ def run_benchmark(cfg: BenchConfig) -> list[dict]:
     with tempfile.TemporaryDirectory() as tmp:
         for body in cfg.bodies:
             for n in cfg.batch_sizes:
-                raw = raw_mujoco(body, n, cfg.seconds, cfg.nthread)
-                row = {"body": body, "num_envs": n, "raw_steps_per_s": raw}
-                if body in BUNDLED:
-                    env = environment(body, n, cfg.seconds, cfg.nthread)
-                    row.update(env_steps_per_s=env, env_ratio=env / raw)
-                    if cfg.train:
-                        tr = training(body, n, cfg.seconds * 2, cfg.nthread, Path(tmp))
-                        row.update(train_steps_per_s=tr, train_ratio=tr / raw)
+                row = measure(body, n, cfg, Path(tmp))
                 rows.append(row)
                 print(format_row(row), flush=True)
     return rows

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import torch
@@ -23,5 +24,5 @@ def load_policy(run_dir: Path, num_envs: int, episode_steps: int, seed: int,
     ppo = PPO(task.obs_dim, task.act_dim, cfg.ppo)
     ppo.load_state_dict(state["ppo"])
     ppo.agent.eval()
-    torch.set_num_threads(cfg.torch_threads)
+    torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)
     return cfg, task, ppo

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import warnings
 from dataclasses import dataclass
 
 import mujoco
@@ -100,4 +101,7 @@ def build_spec(name: str, floor: Floor | None = None) -> mujoco.MjSpec:
 def load_body(name: str, floor: Floor | None = None) -> Body:
     """Build and compile a body in its scene (cached: compiling the full body takes a second)."""
     info = body_info(name)
-    return Body(info=info, model=build_spec(name, floor).compile())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the packaged models' empty attach prefixes, see biomimic.logs
+        model = build_spec(name, floor).compile()
+    return Body(info=info, model=model)

@@ -51,7 +51,8 @@ class ActorCritic(nn.Module):
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
         mean = self.actor(obs)
-        return torch.distributions.Normal(mean, self.log_std.clamp(-5.0, 1.0).exp().expand_as(mean))
+        std = self.log_std.clamp(-5.0, 1.0).exp().expand_as(mean)
+        return torch.distributions.Normal(mean, std, validate_args=False)  # validation costs more than the MLP
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.critic(obs).squeeze(-1)

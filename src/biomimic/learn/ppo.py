@@ -13,11 +13,11 @@ from biomimic.learn.normalizer import RunningNormalizer
 
 @dataclass
 class PPOConfig:
-    total_steps: int = 3_000_000
+    total_steps: int = 6_000_000
     """Environment steps (summed over environments) to train for."""
     rollout_steps: int = 32
     """Steps per environment between updates (MuscleMimic's public config: 20)."""
-    epochs: int = 4
+    epochs: int = 2
     minibatches: int = 4
     gamma: float = 0.99
     gae_lambda: float = 0.95
@@ -32,7 +32,7 @@ class PPOConfig:
     desired_kl: float = 0.01
     width: int = 256
     blocks: int = 2
-    init_log_std: float = -0.5
+    init_log_std: float = -1.0
     normalize_obs: bool = True
 
 
@@ -57,18 +57,18 @@ class PPO:
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:
         return self.normalizer(obs) if self.cfg.normalize_obs else obs
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         nobs = self.normalize(obs)
         dist = self.agent.distribution(nobs)
         action = dist.sample()
         return nobs, action, dist.log_prob(action).sum(-1), self.agent.value(nobs)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.agent.value(self.normalize(obs))
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act_deterministic(self, obs: torch.Tensor) -> torch.Tensor:
         return self.agent.act_deterministic(self.normalize(obs))
 

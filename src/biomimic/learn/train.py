@@ -13,6 +13,7 @@ the curves have no duplicated steps. Environments restart from fresh reference-s
 from __future__ import annotations
 
 import csv
+import os
 import dataclasses
 import json
 import time
@@ -39,8 +40,8 @@ class TrainConfig:
     """Folder name under runs_dir (default: <body>-<timestamp>)."""
     checkpoint_every: int = 10
     """Write a checkpoint every this many PPO iterations (and at the end)."""
-    torch_threads: int = 1
-    """PyTorch CPU threads; MuJoCo's own threads step the physics."""
+    torch_threads: int = 0
+    """PyTorch CPU threads (0: all cores). Physics and networks take turns, so both can use every core."""
     progress: bool = True
 
 
@@ -88,7 +89,7 @@ def _trim_metrics(path: Path, max_step: int) -> None:
 
 class Trainer:
     def __init__(self, cfg: TrainConfig, run_dir: Path, resume: bool = False):
-        torch.set_num_threads(cfg.torch_threads)
+        torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)
         self.cfg = cfg
         self.run_dir = run_dir
         self.task: ImitationTask = make_task(cfg.task)

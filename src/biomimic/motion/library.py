@@ -8,7 +8,7 @@ from pathlib import Path
 from biomimic.errors import MotionFormatError
 from biomimic.motion.motion import Motion
 
-BUNDLED = {"legs22": "legs22_walk.npz", "myolegs": "myolegs_walk.npz"}
+BUNDLED = {"legs22": "legs22_walk.npz", "myolegs": "myolegs_walk.npz", "myofullbody": "myofullbody_walk.npz"}
 
 
 def bundled_motion_path(body: str) -> Path:

@@ -25,7 +25,16 @@ class MujocoCPUSimulator:
         self.control_dt = substeps * model.opt.timestep
         self.device = torch.device(device)
         self.nthread = nthread or os.cpu_count() or 1
+        # Tracked sites are read through their bodies' poses: binding site_xpos/xmat would copy every
+        # site of the model (hundreds of muscle via-points) out of the batch after each call.
         self.site_ids = np.asarray(site_ids, dtype=np.int64)
+        self._site_body = model.site_bodyid[self.site_ids]
+        self._site_local_pos = torch.as_tensor(model.site_pos[self.site_ids], dtype=torch.float32)
+        site_quat = model.site_quat[self.site_ids]
+        local_mat = np.empty((len(self.site_ids), 9))
+        for i, q in enumerate(site_quat):
+            mujoco.mju_quat2Mat(local_mat[i], q)
+        self._site_local_mat = torch.as_tensor(local_mat.reshape(-1, 3, 3), dtype=torch.float32)
         self.batch = mujoco.batch.Batch(model, num_envs, nthread=self.nthread, persistent=True)
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
@@ -34,11 +43,11 @@ class MujocoCPUSimulator:
         self._time = self.batch.bind("time")
         self._outputs = {
             name: self.batch.bind(name)
-            for name in ("site_xpos", "site_xmat", "sensordata", "actuator_length", "actuator_velocity",
-                         "actuator_force")
+            for name in ("xpos", "xmat", "sensordata", "actuator_length", "actuator_velocity", "actuator_force")
         }
         self.batch.reset()
         self._state: SimState | None = None
+        self._stale: np.ndarray | None = None  # rows of _state that a reset made out of date
 
     def _t(self, array: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32)).to(self.device)
@@ -56,7 +65,8 @@ class MujocoCPUSimulator:
         if act is not None and self.model.na:
             self._act[ids] = act.detach().cpu().double().numpy()
         self.batch.forward(ids)
-        self._state = None
+        if self._state is not None:  # after a reset only those rows changed
+            self._stale = ids if self._stale is None else np.union1d(self._stale, ids)
 
     def step(self, ctrl: torch.Tensor) -> torch.Tensor:
         self._ctrl[:] = ctrl.detach().cpu().double().numpy()
@@ -70,22 +80,38 @@ class MujocoCPUSimulator:
         dt = self.model.opt.timestep
         failed |= self._time.reshape(-1) < before.reshape(-1) + self.control_dt - 0.5 * dt
         failed |= ~np.isfinite(self._qpos).all(axis=1) | ~np.isfinite(self._qvel).all(axis=1)
-        self._state = None
+        self._state, self._stale = None, None
         return torch.from_numpy(failed).to(self.device)
+
+    def _read(self, rows: np.ndarray | slice) -> SimState:
+        o = self._outputs
+        n = self.num_envs
+        body_pos = self._t(o["xpos"].reshape(n, -1, 3)[rows][:, self._site_body])
+        body_mat = self._t(o["xmat"].reshape(n, -1, 3, 3)[rows][:, self._site_body])
+        return SimState(
+            qpos=self._t(self._qpos[rows]),
+            qvel=self._t(self._qvel[rows]),
+            act=self._t(self._act[rows]),
+            site_pos=body_pos + (body_mat @ self._site_local_pos.unsqueeze(-1)).squeeze(-1),
+            site_mat=body_mat @ self._site_local_mat,
+            sensordata=self._t(o["sensordata"][rows]),
+            muscle_length=self._t(o["actuator_length"][rows]),
+            muscle_velocity=self._t(o["actuator_velocity"][rows]),
+            muscle_force=self._t(o["actuator_force"][rows]),
+        )
 
     def state(self) -> SimState:
         if self._state is None:
-            o = self._outputs
-            n = self.num_envs
-            self._state = SimState(
-                qpos=self._t(self._qpos),
-                qvel=self._t(self._qvel),
-                act=self._t(self._act),
-                site_pos=self._t(o["site_xpos"].reshape(n, -1, 3)[:, self.site_ids]),
-                site_mat=self._t(o["site_xmat"].reshape(n, -1, 3, 3)[:, self.site_ids]),
-                sensordata=self._t(o["sensordata"]),
-                muscle_length=self._t(o["actuator_length"]),
-                muscle_velocity=self._t(o["actuator_velocity"]),
-                muscle_force=self._t(o["actuator_force"]),
-            )
+            self._state = self._read(slice(None))
+        elif self._stale is not None:
+            # New tensors (not in-place writes): callers may still hold the previous state.
+            fresh = self._read(self._stale)
+            ids = torch.as_tensor(self._stale, device=self.device)
+            updated = {}
+            for name, old in vars(self._state).items():
+                new = old.clone()
+                new[ids] = getattr(fresh, name)
+                updated[name] = new
+            self._state = SimState(**updated)
+        self._stale = None
         return self._state

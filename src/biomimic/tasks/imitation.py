@@ -4,14 +4,16 @@ Interface (rsl_rl-like, all torch, one row per environment):
     obs = task.reset()
     obs, reward, terminated, truncated, info = task.step(action)
 Environments that end are reset inside `step` (reference state initialization at a random
-phase); `info["final_obs"]` holds the observation before that reset, for bootstrapping the
-value of truncated episodes. Actions are muscle excitations: `ctrl = clip(0.5 + 0.5 a, 0, 1)`.
+phase); when an episode was truncated, `info["final_obs"]` holds the observations before that
+reset (else None), for bootstrapping the value of truncated episodes. Actions are muscle excitations: `ctrl = clip(0.5 + 0.5 a, 0, 1)`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
+import mujoco
 import numpy as np
 import torch
 
@@ -29,7 +31,7 @@ class ImitationConfig:
     """Registered body name (see `biomimic bodies`)."""
     motion: str = "walk"
     """Path to a .npz Motion, or 'walk' for the body's bundled level walk."""
-    num_envs: int = 64
+    num_envs: int = 128
     nthread: int = 0
     """MuJoCo threads (0: all cores)."""
     future_steps: tuple[int, ...] = (1, 4, 10)
@@ -45,6 +47,13 @@ class ImitationConfig:
     seed: int = 0
 
 
+class Frame(NamedTuple):
+    root: torch.Tensor  # (N, 3)
+    root_mat: torch.Tensor  # (N, 3, 3) root orientation
+    heading: torch.Tensor  # (N, 3, 3) world-to-heading (yaw only)
+    rel_sites: torch.Tensor  # (N, S, 3) sites relative to the root, in the heading frame
+
+
 class ImitationTask:
     def __init__(self, cfg: ImitationConfig, sim: Simulator | None = None, body: Body | None = None):
         self.cfg = cfg
@@ -55,14 +64,14 @@ class ImitationTask:
         self.num_envs = self.sim.num_envs
         self.device = self.sim.device
         self.dt = self.sim.control_dt
+        self.free_root = model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+        self.forward_axis = torch.as_tensor(self.body.info.forward_axis, dtype=torch.float32, device=self.device)
         self.ref = ReferenceTrajectory(load_motion(cfg.motion, cfg.body), model, self.body.mimic_site_ids,
-                                       self.dt, self.device)
-        self.free_root = self.ref.free_root
+                                       self.dt, self.device, relative=lambda q, p: self._frame(q, p).rel_sites)
         hinge = [j for j in self.body.joints if model.jnt_type[j] in (2, 3)]  # slide, hinge
         self.joint_qadr = torch.as_tensor(model.jnt_qposadr[hinge], device=self.device)
         self.joint_vadr = torch.as_tensor(model.jnt_dofadr[hinge], device=self.device)
         self.foot_adr = torch.as_tensor(self.body.foot_sensor_adr, device=self.device)
-        self.forward_axis = torch.as_tensor(self.body.info.forward_axis, dtype=torch.float32, device=self.device)
         self.future = torch.as_tensor(cfg.future_steps, device=self.device)
         self.act_dim = model.nu
         self.generator = torch.Generator(device="cpu").manual_seed(cfg.seed)
@@ -76,16 +85,16 @@ class ImitationTask:
         self.obs_dim = self.reset().shape[1]
 
     # --- frames ---------------------------------------------------------------------------
-    def _root(self, qpos: torch.Tensor, site_pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Root position and world-to-heading rotation, for sim or reference (leading dims N)."""
+    def _frame(self, qpos: torch.Tensor, site_pos: torch.Tensor) -> Frame:
+        """Root position and orientation, world-to-heading rotation and site positions relative
+        to the root in that heading frame, for a batch of poses (sim or reference)."""
+        n = qpos.shape[0]
         if not self.free_root:
-            eye = torch.eye(3, device=self.device).expand(qpos.shape[0], 3, 3)
-            return torch.zeros(qpos.shape[0], 3, device=self.device), eye
-        return site_pos[:, 0], heading_rotation(quat_to_mat(qpos[:, 3:7]), self.forward_axis)
-
-    def _relative_sites(self, qpos: torch.Tensor, site_pos: torch.Tensor) -> torch.Tensor:
-        root, heading = self._root(qpos, site_pos)
-        return to_frame(heading, site_pos - root.unsqueeze(1))
+            eye = torch.eye(3, device=self.device).expand(n, 3, 3)
+            return Frame(torch.zeros(n, 3, device=self.device), eye, eye, site_pos)
+        root, root_mat = site_pos[:, 0], quat_to_mat(qpos[:, 3:7])
+        heading = heading_rotation(root_mat, self.forward_axis)
+        return Frame(root, root_mat, heading, to_frame(heading, site_pos - root.unsqueeze(1)))
 
     # --- reset ----------------------------------------------------------------------------
     def _sample_starts(self, count: int) -> torch.Tensor:
@@ -102,63 +111,58 @@ class ImitationTask:
         self.t[ids] = 0
         self.prev_action[ids] = 0.0
         self.episode_return[ids] = 0.0
-        prev = self.ref.at(start - 1)
-        self.prev_rel[ids] = self._relative_sites(prev.qpos, prev.site_pos)
+        self.prev_rel[ids] = self.ref.at(start - 1).rel_site_pos
 
     def reset(self) -> torch.Tensor:
         self._reset_envs(torch.arange(self.num_envs, device=self.device))
-        return self._observe(self.sim.state())
+        s = self.sim.state()
+        return self._safe_observe(s, self._frame(s.qpos, s.site_pos))
 
     # --- observation ----------------------------------------------------------------------
-    def _observe(self, s: SimState) -> torch.Tensor:
+    def _observe(self, s: SimState, frame: Frame) -> torch.Tensor:
         n = self.num_envs
-        root, heading = self._root(s.qpos, s.site_pos)
+        root, heading, sim_rel = frame.root, frame.heading, frame.rel_sites
         parts = []
         if self.free_root:
-            root_mat = quat_to_mat(s.qpos[:, 3:7])
-            gravity = (root_mat.transpose(1, 2) @ torch.tensor([0.0, 0.0, -1.0], device=self.device))
+            gravity = -frame.root_mat[:, 2, :]  # world -z in the root frame: the third row of R, negated
             parts += [s.qpos[:, 2:3], gravity, to_frame(heading, s.qvel[:, :3]), s.qvel[:, 3:6]]
         parts += [s.qpos[:, self.joint_qadr], 0.1 * s.qvel[:, self.joint_vadr]]
         parts += [s.muscle_length, 0.1 * s.muscle_velocity, 1e-3 * s.muscle_force, s.act]
-        sim_rel = to_frame(heading, s.site_pos - root.unsqueeze(1))
-        frames = self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0)  # (N, K)
-        fut = self.ref.at(frames)
-        k = len(self.cfg.future_steps)
-        f_qpos, f_sites = fut.qpos.flatten(0, 1), fut.site_pos.flatten(0, 1)
-        ref_rel = self._relative_sites(f_qpos, f_sites).reshape(n, k, -1, 3)
-        ref_root, _ = self._root(f_qpos, f_sites)
-        ref_root_local = to_frame(heading, ref_root.reshape(n, k, 3) - root.unsqueeze(1))
+        fut = self.ref.at(self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0))  # (N, K)
+        ref_root_local = to_frame(heading, fut.root_pos - root.unsqueeze(1))
         parts += [
-            ref_rel.flatten(1),
-            (ref_rel - sim_rel.unsqueeze(1)).flatten(1),
+            fut.rel_site_pos.flatten(1),
+            (fut.rel_site_pos - sim_rel.unsqueeze(1)).flatten(1),
             ref_root_local.flatten(1),
             fut.qpos[:, :, self.joint_qadr].flatten(1),
             self.prev_action,
         ]
         if len(self.foot_adr):
             parts.append(torch.log1p(s.sensordata[:, self.foot_adr].clamp_min(0.0) / 100.0))
-        return torch.cat(parts, dim=1)
+        return torch.cat(parts, dim=1).reshape(n, -1)
+
+    def _safe_observe(self, s: SimState, frame: Frame) -> torch.Tensor:
+        """Observations with non-finite values zeroed: an unstable environment must not poison the batch."""
+        return torch.nan_to_num(self._observe(s, frame), nan=0.0, posinf=0.0, neginf=0.0)
 
     # --- reward and termination -----------------------------------------------------------
-    def _errors(self, s: SimState, ref: ReferenceFrame) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]:
-        sim_rel = self._relative_sites(s.qpos, s.site_pos)
-        ref_rel = self._relative_sites(ref.qpos, ref.site_pos)
-        _, heading = self._root(s.qpos, s.site_pos)
-        ref_prev = self.ref.at(self.start + self.t - 1)
-        ref_rel_vel = (ref_rel - self._relative_sites(ref_prev.qpos, ref_prev.site_pos)) / self.dt
+    def _errors(self, s: SimState, frame: Frame, ref: ReferenceFrame) -> tuple[dict[str, torch.Tensor], torch.Tensor,
+                                                                            torch.Tensor]:
+        sim_rel = frame.rel_sites
         sim_rel_vel = (sim_rel - self.prev_rel) / self.dt
         self.prev_rel = sim_rel
+        zero = torch.zeros_like(s.qpos[:, 0])
         errors = {
             "qpos": mean_sq(s.qpos[:, self.joint_qadr], ref.qpos[:, self.joint_qadr]),
             "qvel": mean_sq(s.qvel[:, self.joint_vadr], ref.qvel[:, self.joint_vadr]),
-            "root_pos": (s.qpos[:, :3] - ref.qpos[:, :3]).square().sum(1) if self.free_root else 0 * s.qpos[:, 0],
-            "root_vel": (s.qvel[:, :3] - ref.qvel[:, :3]).square().sum(1) if self.free_root else 0 * s.qpos[:, 0],
-            "site_pos": mean_sq_norm(sim_rel, ref_rel),
+            "root_pos": (s.qpos[:, :3] - ref.qpos[:, :3]).square().sum(1) if self.free_root else zero,
+            "root_vel": (s.qvel[:, :3] - ref.qvel[:, :3]).square().sum(1) if self.free_root else zero,
+            "site_pos": mean_sq_norm(sim_rel, ref.rel_site_pos),
             "site_ori": rotation_angle(s.site_mat, ref.site_mat).square().mean(1),
-            "site_vel": mean_sq_norm(sim_rel_vel, ref_rel_vel),
+            "site_vel": mean_sq_norm(sim_rel_vel, ref.rel_site_vel),
         }
-        site_dev = (sim_rel - ref_rel).norm(dim=-1).mean(1)
-        root_dev = (s.site_pos[:, 0] - ref.site_pos[:, 0]).norm(dim=-1) if self.free_root else 0 * site_dev
+        site_dev = (sim_rel - ref.rel_site_pos).norm(dim=-1).mean(1)
+        root_dev = (s.site_pos[:, 0] - ref.root_pos).norm(dim=-1) if self.free_root else zero
         return errors, site_dev, root_dev
 
     # --- step -----------------------------------------------------------------------------
@@ -168,8 +172,9 @@ class ImitationTask:
         self.prev_action = ctrl
         self.t += 1
         s = self.sim.state()
+        frame = self._frame(s.qpos, s.site_pos)
         ref = self.ref.at(self.start + self.t)
-        errors, site_dev, root_dev = self._errors(s, ref)
+        errors, site_dev, root_dev = self._errors(s, frame, ref)
         reward, terms = tracking_reward(errors, self.cfg.weights, self.cfg.scales)
         failed = (site_dev > self.cfg.site_deviation_threshold) | (root_dev > self.cfg.root_deviation_threshold)
         terminated = failed | unstable
@@ -178,11 +183,12 @@ class ImitationTask:
         if not self.ref.cyclic:
             truncated |= ~terminated & (self.start + self.t + self.future.max() >= self.ref.num_frames - 1)
         self.episode_return += reward
-        obs = self._observe(s)
-        obs = torch.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         done = terminated | truncated
+        # Observe once per step: before resets only when an episode was truncated (its value is
+        # bootstrapped from that final observation), otherwise after them.
+        final_obs = self._safe_observe(s, frame) if truncated.any() else None
         info = {
-            "final_obs": obs,
+            "final_obs": final_obs,
             "terms": {k: v.mean() for k, v in terms.items()},
             "unstable": int(unstable.sum()),
             "metrics": {  # per environment, for this step
@@ -199,8 +205,9 @@ class ImitationTask:
         ids = torch.nonzero(done).flatten()
         if len(ids):
             self._reset_envs(ids)
-            obs = obs.clone()
-            obs[ids] = self._observe(self.sim.state())[ids]
+            s = self.sim.state()
+            frame = self._frame(s.qpos, s.site_pos)
+        obs = self._safe_observe(s, frame)
         return obs, reward, terminated, truncated, info
 
 

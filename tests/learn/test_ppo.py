@@ -1,0 +1,59 @@
+import numpy as np
+import torch
+
+from biomimic.learn.networks import ActorCritic
+from biomimic.learn.normalizer import RunningNormalizer
+from biomimic.learn.ppo import PPO, PPOConfig, Rollout
+
+
+def test_gae_by_hand():
+    ppo = PPO(2, 1, PPOConfig(gamma=0.9, gae_lambda=0.5))
+    rewards = torch.tensor([[1.0], [2.0], [3.0]])
+    values = torch.tensor([[0.5], [1.0], [1.5]])
+    dones = torch.tensor([[0.0], [1.0], [0.0]])
+    r = Rollout(obs=torch.zeros(3, 1, 2), actions=torch.zeros(3, 1, 1), logprobs=torch.zeros(3, 1),
+                values=values, rewards=rewards, dones=dones)
+    adv, ret = ppo.advantages(r, last_value=torch.tensor([2.0]))
+    d2 = 3.0 + 0.9 * 2.0 - 1.5
+    d1 = 2.0 - 1.0  # episode ended: no bootstrap
+    d0 = 1.0 + 0.9 * 1.0 - 0.5
+    expected = torch.tensor([[d0 + 0.45 * d1], [d1], [d2]])
+    torch.testing.assert_close(adv, expected)
+    torch.testing.assert_close(ret, expected + values)
+
+
+def test_normalizer_matches_numpy():
+    rng = np.random.default_rng(0)
+    data = rng.normal(3.0, 2.0, size=(1000, 4)).astype(np.float32)
+    norm = RunningNormalizer(4)
+    for chunk in np.split(data, 10):
+        norm.update(torch.from_numpy(chunk))
+    np.testing.assert_allclose(norm.mean.numpy(), data.mean(0), rtol=1e-4)
+    np.testing.assert_allclose(norm.var.numpy(), data.var(0), rtol=1e-3)
+    out = norm(torch.from_numpy(data))
+    assert abs(float(out.mean())) < 1e-3 and abs(float(out.std()) - 1) < 1e-2
+
+
+def test_network_is_stochastic_and_deterministic_mode_is_the_mean():
+    torch.manual_seed(0)
+    net = ActorCritic(10, 3, width=32, blocks=2)
+    obs = torch.randn(5, 10)
+    dist = net.distribution(obs)
+    torch.testing.assert_close(dist.mean, net.act_deterministic(obs))
+    assert net.value(obs).shape == (5,)
+    assert (dist.stddev - np.exp(-0.5)).abs().max() < 1e-6
+
+
+def test_update_improves_a_bandit():
+    """One-step task: reward is higher the closer the action is to +0.5; PPO should move there."""
+    torch.manual_seed(0)
+    ppo = PPO(1, 1, PPOConfig(epochs=4, minibatches=2, lr_schedule="constant", learning_rate=3e-3, width=32,
+                              blocks=1, normalize_obs=False))
+    obs = torch.ones(256, 1)
+    for _ in range(30):
+        _, action, logp, value = ppo.act(obs)
+        reward = -(action - 0.5).square().squeeze(-1)
+        r = Rollout(obs=obs[None], actions=action[None], logprobs=logp[None], values=value[None],
+                    rewards=reward[None], dones=torch.ones(1, 256))
+        ppo.update(r, torch.zeros(256))
+    assert abs(float(ppo.act_deterministic(obs[:1])) - 0.5) < 0.15

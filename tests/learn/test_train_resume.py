@@ -1,0 +1,81 @@
+"""Runs write their folder, checkpoints are atomic, and a killed run resumes losing nothing."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from biomimic.errors import CheckpointError
+from biomimic.learn.checkpoint import load_checkpoint
+from biomimic.learn.ppo import PPOConfig
+from biomimic.learn.train import TrainConfig, load_run_config, resume, train
+from biomimic.tasks import ImitationConfig
+
+
+def _tiny(tmp_path, name, total=512):
+    return TrainConfig(task=ImitationConfig(num_envs=4, nthread=2), runs_dir=str(tmp_path), run_name=name,
+                       ppo=PPOConfig(total_steps=total, rollout_steps=16, width=32, blocks=1),
+                       checkpoint_every=2, progress=False)
+
+
+def _steps(run):
+    with (run / "metrics.csv").open() as f:
+        return [int(r["step"]) for r in csv.DictReader(f)]
+
+
+def test_run_folder(tmp_path):
+    run = train(_tiny(tmp_path, "a"))
+    assert (run / "config.json").is_file() and list((run / "tb").glob("events.out.tfevents.*"))
+    assert _steps(run) == [64 * k for k in range(1, 9)]
+    state = load_checkpoint(run)
+    assert state["global_step"] == 512
+    assert load_run_config(run).task.num_envs == 4
+    with pytest.raises(CheckpointError, match="already holds a run"):
+        train(_tiny(tmp_path, "a"))
+
+
+def test_resume_continues_with_everything_restored(tmp_path):
+    run = train(_tiny(tmp_path, "b", total=256))
+    before = load_checkpoint(run)
+    resume(run, total_steps=512)
+    after = load_checkpoint(run)
+    assert after["global_step"] == 512 and after["iteration"] == 8
+    assert _steps(run) == [64 * k for k in range(1, 9)]  # no duplicated or missing rows
+    changed = any(not torch.equal(before["ppo"]["agent"][k], after["ppo"]["agent"][k]) for k in before["ppo"]["agent"])
+    assert changed
+    assert "optimizer" in after["ppo"] and after["ppo"]["normalizer"]["count"] > before["ppo"]["normalizer"]["count"]
+
+
+def test_corrupt_checkpoint_is_named(tmp_path):
+    run = train(_tiny(tmp_path, "c", total=128))
+    (run / "checkpoints" / "latest.pt").write_bytes(b"\x00garbage")
+    with pytest.raises(CheckpointError, match="unreadable checkpoint"):
+        resume(run)
+    with pytest.raises(CheckpointError, match="not a run folder"):
+        resume(tmp_path / "nothing")
+
+
+def test_killed_run_resumes_from_last_checkpoint(tmp_path):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    cmd = [sys.executable, "-m", "biomimic.cli", "train", "--runs-dir", str(tmp_path), "--run-name", "k",
+           "--task.num-envs", "4", "--task.nthread", "2", "--ppo.total-steps", "100000", "--ppo.rollout-steps", "16",
+           "--ppo.width", "32", "--ppo.blocks", "1", "--checkpoint-every", "1", "--no-progress"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    run = tmp_path / "k"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (run / "checkpoints" / "step_0000000192.pt").exists():
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    state = load_checkpoint(run)  # the last checkpoint written is intact
+    done = state["global_step"]
+    assert done >= 192
+    resume(run, total_steps=done + 128)
+    steps = _steps(run)
+    assert steps == sorted(set(steps)) and steps[-1] == done + 128
+    assert steps == [64 * k for k in range(1, len(steps) + 1)]

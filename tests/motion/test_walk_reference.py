@@ -1,0 +1,55 @@
+"""The bundled walk is healthy level walking, kinematically consistent with its body."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from biomimic.bodies import load_body
+from biomimic.motion.gait_reference import load_gait_table, stance_labels
+from biomimic.motion.library import load_motion
+from biomimic.motion.quality import contact_quality
+
+
+def test_duration_speed_and_source(walk):
+    assert walk.duration >= 5.0
+    assert walk.cyclic and walk.body == "legs22"
+    speed = walk.loop_offset[0] / walk.duration  # a cyclic motion advances loop_offset per pass
+    assert 1.2 <= speed <= 1.3
+    assert abs(walk.qpos[:, 1]).max() < 0.05  # walks straight
+    assert "MyoSuite" in walk.metadata["source"]["dataset"]
+    assert walk.metadata["source"]["license"] == "Apache-2.0"
+
+
+def test_joints_within_limits(walk, legs22):
+    m = legs22.model
+    for j in legs22.joints[1:]:
+        lo, hi = m.jnt_range[j]
+        q = walk.qpos[:, m.jnt_qposadr[j]]
+        assert lo - 1e-9 <= q.min() and q.max() <= hi + 1e-9, m.joint(j).name
+
+
+@pytest.mark.parametrize("body_name", ["legs22", "myolegs"])
+def test_feet_on_floor_without_sliding(body_name):
+    body = load_body(body_name)
+    motion = load_motion("walk", body_name)
+    motion.check_body(body.model)
+    period = motion.metadata["cycle_period_s"]
+    phase = (np.arange(motion.num_frames) / motion.fps / period) % 1.0
+    stance = stance_labels(load_gait_table(), phase, motion.metadata["fourier_harmonics"])
+    q = contact_quality(body.model, motion.qpos, body.info.forward_axis, stance=stance)
+    limit = 0.01 if body_name == "legs22" else 0.013  # myolegs: see docs/motion.md
+    assert q.max_penetration_m < limit
+    assert q.max_stance_float_m < 0.01
+    assert q.max_support_float_m < 0.01
+    assert q.max_stance_slide_m < 0.02
+
+
+def test_coupled_joints_are_consistent(walk, legs22):
+    """Knee translations follow the knee angle as the model's equality constraints demand."""
+    m = legs22.model
+    d = mujoco.MjData(m)
+    for t in (0, 100, 400):
+        d.qpos[:] = walk.qpos[t]
+        mujoco.mj_forward(m, d)
+        eq_rows = d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
+        assert np.abs(d.efc_pos[eq_rows]).max() < 1e-5  # micrometres: interpolation between solved frames

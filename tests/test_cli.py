@@ -1,0 +1,40 @@
+import subprocess
+import sys
+
+import pytest
+
+from biomimic.cli import COMMANDS, main
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "biomimic.cli", *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("command", [None, *COMMANDS])
+def test_help(command):
+    result = _run(*([command] if command else []), "--help")
+    assert result.returncode == 0, result.stderr
+    assert "usage" in result.stdout
+
+
+def test_bodies_lists_counts(capsys):
+    assert main(["bodies"]) == 0
+    out = capsys.readouterr().out
+    legs = next(line for line in out.splitlines() if line.startswith("legs22"))
+    assert legs.split()[1:3] == ["14", "9"] and " 22 " in legs
+    for name in ("myolegs", "myofullbody", "bimanual"):
+        assert name in out
+
+
+def test_unknown_body_is_a_clear_error(tmp_path):
+    result = _run("train", "--task.body", "legs99", "--runs-dir", str(tmp_path), "--no-progress")
+    assert result.returncode == 2
+    assert "unknown body 'legs99'" in result.stderr and "Traceback" not in result.stderr
+    assert not any(tmp_path.iterdir())  # nothing half-written
+
+
+def test_bad_motion_file_is_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"nope")
+    result = _run("motion-info", str(bad))
+    assert result.returncode == 2 and "not a readable .npz" in result.stderr
