@@ -7,7 +7,7 @@ size, so their ratios compare like with like on whatever machine runs it.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -76,16 +76,27 @@ class _Train:
     """One PPO iteration: rollout with policy inference, then the update."""
 
     def __init__(self, body_name: str, num_envs: int, nthread: int, tmp: Path):
-        cfg = TrainConfig(task=ImitationConfig(body=body_name, num_envs=num_envs, nthread=nthread),
-                          ppo=PPOConfig(total_steps=10**12), runs_dir=str(tmp), run_name=f"{body_name}-{num_envs}",
-                          progress=False, checkpoint_every=10**9)
+        cfg = TrainConfig(
+            task=ImitationConfig(body=body_name, num_envs=num_envs, nthread=nthread),
+            ppo=PPOConfig(total_steps=10**12),
+            runs_dir=str(tmp),
+            run_name=f"{body_name}-{num_envs}",
+            progress=False,
+            checkpoint_every=10**9,
+        )
         self.trainer = Trainer(cfg, tmp / cfg.run_name)
         self.obs = self.trainer.task.reset()
         self.steps = cfg.ppo.rollout_steps * num_envs
 
     def __call__(self) -> None:
-        stats = {"returns": [], "lengths": [], "success": [], "unstable": 0, "joint_error_deg": 0.0,
-                 "site_error_cm": 0.0}
+        stats = {
+            "returns": [],
+            "lengths": [],
+            "success": [],
+            "unstable": 0,
+            "joint_error_deg": 0.0,
+            "site_error_cm": 0.0,
+        }
         rollout, self.obs, last_value = self.trainer._collect(self.obs, stats)
         self.trainer.ppo.update(rollout, last_value)
 

@@ -68,8 +68,15 @@ class Render:
     def execute(self) -> None:
         from biomimic.analysis.render import render
 
-        path = render(self.run, self.out or self.run / "policy.mp4", self.seconds, self.width, self.height,
-                      seed=self.seed, checkpoint=self.checkpoint)
+        path = render(
+            self.run,
+            self.out or self.run / "policy.mp4",
+            self.seconds,
+            self.width,
+            self.height,
+            seed=self.seed,
+            checkpoint=self.checkpoint,
+        )
         print(f"written: {path}")
 
 
@@ -99,13 +106,19 @@ class Bodies:
         if self.json:
             print(json.dumps(rows, indent=2))
             return
-        print(f"{'body':12s} {'DoF':>4s} {'joints':>6s} {'nq':>4s} {'nv':>4s} {'muscles':>7s} {'actuators':>9s} "
-              f"{'mass kg':>7s}  mimic sites")
+        print(
+            f"{'body':12s} {'DoF':>4s} {'joints':>6s} {'nq':>4s} {'nv':>4s} {'muscles':>7s} {'actuators':>9s} "
+            f"{'mass kg':>7s}  mimic sites"
+        )
         for r in rows:
-            print(f"{r['name']:12s} {r['dof']:4d} {r['joints']:6d} {r['nq']:4d} {r['nv']:4d} {r['muscles']:7d} "
-                  f"{r['actuators']:9d} {r['mass_kg']:7.1f}  {len(r['mimic_sites'])}: {', '.join(r['mimic_sites'])}")
-        print("DoF counts independent coordinates (a free joint is 6); joints driven by equality "
-              "constraints (knee translations, moving muscle via-points) are not counted.")
+            print(
+                f"{r['name']:12s} {r['dof']:4d} {r['joints']:6d} {r['nq']:4d} {r['nv']:4d} {r['muscles']:7d} "
+                f"{r['actuators']:9d} {r['mass_kg']:7.1f}  {len(r['mimic_sites'])}: {', '.join(r['mimic_sites'])}"
+            )
+        print(
+            "DoF counts independent coordinates (a free joint is 6); joints driven by equality "
+            "constraints (knee translations, moving muscle via-points) are not counted."
+        )
 
 
 @dataclass
@@ -142,8 +155,13 @@ class MotionInfo:
         motion = Motion.load(self.path)
         body = load_body(motion.body)
         motion.check_body(body.model)
-        summary = {"body": motion.body, "fps": motion.fps, "frames": motion.num_frames,
-                   "duration_s": round(motion.duration, 3), "cyclic": motion.cyclic}
+        summary = {
+            "body": motion.body,
+            "fps": motion.fps,
+            "frames": motion.num_frames,
+            "duration_s": round(motion.duration, 3),
+            "cyclic": motion.cyclic,
+        }
         if body.info.free_root:
             summary["contact_quality"] = contact_quality(body.model, motion.qpos, body.info.forward_axis).as_dict()
         summary["metadata"] = motion.metadata

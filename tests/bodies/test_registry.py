@@ -29,12 +29,26 @@ def test_registry_lists_the_four_bodies():
 def test_legs22_is_the_thesis_model(legs22):
     names = legs22.muscle_names
     per_side = sorted(n[:-2] for n in names if n.endswith("_r"))
-    assert per_side == sorted(["abd", "add", "hamstrings", "bifemsh", "glutmax", "iliopsoas", "rectfem", "vasti",
-                               "gastroc", "soleus", "tibant"])
+    assert per_side == sorted(
+        [
+            "abd",
+            "add",
+            "hamstrings",
+            "bifemsh",
+            "glutmax",
+            "iliopsoas",
+            "rectfem",
+            "vasti",
+            "gastroc",
+            "soleus",
+            "tibant",
+        ]
+    )
     assert sorted(n[:-2] for n in names if n.endswith("_l")) == per_side
     joints = {legs22.model.joint(j).name for j in legs22.joints}
-    assert joints == {"root"} | {f"{j}_{s}" for j in ("hip_flexion", "hip_adduction", "knee_angle", "ankle_angle")
-                                 for s in "rl"}
+    assert joints == {"root"} | {
+        f"{j}_{s}" for j in ("hip_flexion", "hip_adduction", "knee_angle", "ankle_angle") for s in "rl"
+    }
     for locked in ("hip_rotation_r", "mtp_angle_l", "subtalar_angle_r"):
         assert mujoco.mj_name2id(legs22.model, mujoco.mjtObj.mjOBJ_JOINT, locked) == -1
     assert 60 < legs22.mass < 90

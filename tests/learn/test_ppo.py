@@ -11,8 +11,14 @@ def test_gae_by_hand():
     rewards = torch.tensor([[1.0], [2.0], [3.0]])
     values = torch.tensor([[0.5], [1.0], [1.5]])
     dones = torch.tensor([[0.0], [1.0], [0.0]])
-    r = Rollout(obs=torch.zeros(3, 1, 2), actions=torch.zeros(3, 1, 1), logprobs=torch.zeros(3, 1),
-                values=values, rewards=rewards, dones=dones)
+    r = Rollout(
+        obs=torch.zeros(3, 1, 2),
+        actions=torch.zeros(3, 1, 1),
+        logprobs=torch.zeros(3, 1),
+        values=values,
+        rewards=rewards,
+        dones=dones,
+    )
     adv, ret = ppo.advantages(r, last_value=torch.tensor([2.0]))
     d2 = 3.0 + 0.9 * 2.0 - 1.5
     d1 = 2.0 - 1.0  # episode ended: no bootstrap
@@ -47,13 +53,24 @@ def test_network_is_stochastic_and_deterministic_mode_is_the_mean():
 def test_update_improves_a_bandit():
     """One-step task: reward is higher the closer the action is to +0.5; PPO should move there."""
     torch.manual_seed(0)
-    ppo = PPO(1, 1, PPOConfig(epochs=4, minibatches=2, lr_schedule="constant", learning_rate=3e-3, width=32,
-                              blocks=1, normalize_obs=False))
+    ppo = PPO(
+        1,
+        1,
+        PPOConfig(
+            epochs=4, minibatches=2, lr_schedule="constant", learning_rate=3e-3, width=32, blocks=1, normalize_obs=False
+        ),
+    )
     obs = torch.ones(256, 1)
     for _ in range(30):
         _, action, logp, value = ppo.act(obs)
         reward = -(action - 0.5).square().squeeze(-1)
-        r = Rollout(obs=obs[None], actions=action[None], logprobs=logp[None], values=value[None],
-                    rewards=reward[None], dones=torch.ones(1, 256))
+        r = Rollout(
+            obs=obs[None],
+            actions=action[None],
+            logprobs=logp[None],
+            values=value[None],
+            rewards=reward[None],
+            dones=torch.ones(1, 256),
+        )
         ppo.update(r, torch.zeros(256))
     assert abs(float(ppo.act_deterministic(obs[:1])) - 0.5) < 0.15

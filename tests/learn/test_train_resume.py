@@ -18,9 +18,14 @@ from biomimic.tasks import ImitationConfig
 
 
 def _tiny(tmp_path, name, total=512):
-    return TrainConfig(task=ImitationConfig(num_envs=4, nthread=2), runs_dir=str(tmp_path), run_name=name,
-                       ppo=PPOConfig(total_steps=total, rollout_steps=16, width=32, blocks=1),
-                       checkpoint_every=2, progress=False)
+    return TrainConfig(
+        task=ImitationConfig(num_envs=4, nthread=2),
+        runs_dir=str(tmp_path),
+        run_name=name,
+        ppo=PPOConfig(total_steps=total, rollout_steps=16, width=32, blocks=1),
+        checkpoint_every=2,
+        progress=False,
+    )
 
 
 def _steps(run):
@@ -62,9 +67,31 @@ def test_corrupt_checkpoint_is_named(tmp_path):
 
 def test_killed_run_resumes_from_last_checkpoint(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    cmd = [sys.executable, "-m", "biomimic.cli", "train", "--runs-dir", str(tmp_path), "--run-name", "k",
-           "--task.num-envs", "4", "--task.nthread", "2", "--ppo.total-steps", "100000", "--ppo.rollout-steps", "16",
-           "--ppo.width", "32", "--ppo.blocks", "1", "--checkpoint-every", "1", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "biomimic.cli",
+        "train",
+        "--runs-dir",
+        str(tmp_path),
+        "--run-name",
+        "k",
+        "--task.num-envs",
+        "4",
+        "--task.nthread",
+        "2",
+        "--ppo.total-steps",
+        "100000",
+        "--ppo.rollout-steps",
+        "16",
+        "--ppo.width",
+        "32",
+        "--ppo.blocks",
+        "1",
+        "--checkpoint-every",
+        "1",
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     run = tmp_path / "k"
     deadline = time.time() + 120

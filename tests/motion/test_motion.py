@@ -8,8 +8,14 @@ from biomimic.motion import Motion
 def _tiny(legs22, frames=20):
     qpos = np.tile(legs22.model.qpos0, (frames, 1))
     qpos[:, 0] = np.linspace(0, 0.2, frames)
-    return Motion(fps=100.0, qpos=qpos, qvel=np.zeros((frames, legs22.model.nv)),
-                  joint_names=legs22.joint_names, body="legs22", metadata={"source": "test"})
+    return Motion(
+        fps=100.0,
+        qpos=qpos,
+        qvel=np.zeros((frames, legs22.model.nv)),
+        joint_names=legs22.joint_names,
+        body="legs22",
+        metadata={"source": "test"},
+    )
 
 
 def _write(path, **arrays):
@@ -26,8 +32,15 @@ def test_roundtrip(tmp_path, legs22):
 
 
 def _arrays(m):
-    return {"schema_version": np.int64(1), "fps": np.float64(m.fps), "qpos": m.qpos, "qvel": m.qvel,
-            "joint_names": np.array(m.joint_names), "body": np.array("legs22"), "metadata": np.array("{}")}
+    return {
+        "schema_version": np.int64(1),
+        "fps": np.float64(m.fps),
+        "qpos": m.qpos,
+        "qvel": m.qvel,
+        "joint_names": np.array(m.joint_names),
+        "body": np.array("legs22"),
+        "metadata": np.array("{}"),
+    }
 
 
 def test_missing_array(tmp_path, legs22):

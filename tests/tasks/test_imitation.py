@@ -54,10 +54,13 @@ def test_terminates_when_the_body_leaves_the_reference(task):
 
 
 def test_truncates_at_max_episode_steps():
-    task = ImitationTask(ImitationConfig(num_envs=2, nthread=2, max_episode_steps=3,
-                                         site_deviation_threshold=10.0, root_deviation_threshold=10.0))
+    task = ImitationTask(
+        ImitationConfig(
+            num_envs=2, nthread=2, max_episode_steps=3, site_deviation_threshold=10.0, root_deviation_threshold=10.0
+        )
+    )
     task.reset()
-    for k in range(3):
+    for _ in range(3):
         _, _, terminated, truncated, info = task.step(torch.zeros(2, task.act_dim))
     assert truncated.all() and not terminated.any()
     assert info["episode_success"].all()

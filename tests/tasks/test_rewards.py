@@ -32,6 +32,7 @@ def test_rotations():
     R = quat_to_mat(q)
     torch.testing.assert_close(R[0] @ torch.tensor([1.0, 0.0, 0.0]), torch.tensor([0.5, math.sqrt(3) / 2, 0.0]))
     H = heading_rotation(R, torch.tensor([1.0, 0.0, 0.0]))
-    torch.testing.assert_close(H[0] @ R[0] @ torch.tensor([1.0, 0.0, 0.0]), torch.tensor([1.0, 0.0, 0.0]),
-                               atol=1e-6, rtol=0)
+    torch.testing.assert_close(
+        H[0] @ R[0] @ torch.tensor([1.0, 0.0, 0.0]), torch.tensor([1.0, 0.0, 0.0]), atol=1e-6, rtol=0
+    )
     torch.testing.assert_close(rotation_angle(R, torch.eye(3)[None]), torch.tensor([yaw]), atol=1e-4, rtol=0)

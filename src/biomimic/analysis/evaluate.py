@@ -11,8 +11,14 @@ from tqdm import tqdm
 from biomimic.analysis.policy import load_policy
 
 
-def evaluate(run_dir: Path, num_envs: int = 16, episode_steps: int = 500, seed: int = 1234,
-             checkpoint: str = "latest.pt", progress: bool = True) -> dict:
+def evaluate(
+    run_dir: Path,
+    num_envs: int = 16,
+    episode_steps: int = 500,
+    seed: int = 1234,
+    checkpoint: str = "latest.pt",
+    progress: bool = True,
+) -> dict:
     """One episode per environment, each from a random phase of the reference.
 
     success rate: episodes that last `episode_steps` without an early termination;

@@ -13,8 +13,9 @@ from biomimic.learn.train import TrainConfig, load_run_config
 from biomimic.tasks.imitation import ImitationTask, make_task
 
 
-def load_policy(run_dir: Path, num_envs: int, episode_steps: int, seed: int,
-                checkpoint: str = "latest.pt") -> tuple[TrainConfig, ImitationTask, PPO]:
+def load_policy(
+    run_dir: Path, num_envs: int, episode_steps: int, seed: int, checkpoint: str = "latest.pt"
+) -> tuple[TrainConfig, ImitationTask, PPO]:
     cfg = load_run_config(run_dir)
     cfg.task.num_envs = num_envs
     cfg.task.max_episode_steps = episode_steps

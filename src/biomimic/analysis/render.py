@@ -15,8 +15,17 @@ from tqdm import tqdm  # noqa: E402
 from biomimic.analysis.policy import load_policy  # noqa: E402
 
 
-def render(run_dir: Path, out: Path, seconds: float = 6.0, width: int = 960, height: int = 540,
-           ghost_offset: float = 1.0, seed: int = 0, checkpoint: str = "latest.pt", progress: bool = True) -> Path:
+def render(
+    run_dir: Path,
+    out: Path,
+    seconds: float = 6.0,
+    width: int = 960,
+    height: int = 540,
+    ghost_offset: float = 1.0,
+    seed: int = 0,
+    checkpoint: str = "latest.pt",
+    progress: bool = True,
+) -> Path:
     steps = int(seconds * 100)
     _, task, ppo = load_policy(Path(run_dir), 1, steps, seed, checkpoint)
     model = task.body.model
@@ -38,8 +47,9 @@ def render(run_dir: Path, out: Path, seconds: float = 6.0, width: int = 960, hei
             if task.free_root:
                 ref_data.qpos[1] += ghost_offset
             mujoco.mj_kinematics(model, ref_data)
-            camera.lookat[:] = sim_data.qpos[:3] + np.array([0.0, ghost_offset / 2, -0.2]) if task.free_root \
-                else np.zeros(3)
+            camera.lookat[:] = (
+                sim_data.qpos[:3] + np.array([0.0, ghost_offset / 2, -0.2]) if task.free_root else np.zeros(3)
+            )
             renderer.update_scene(sim_data, camera=camera)
             scene = renderer.scene
             first = scene.ngeom

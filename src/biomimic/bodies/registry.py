@@ -183,9 +183,7 @@ def add_mimic_sites(spec: mujoco.MjSpec, info: BodyInfo) -> None:
 
 def independent_joints(model: mujoco.MjModel) -> list[int]:
     """Joints that are not driven by a joint-equality constraint (the model's true coordinates)."""
-    dependent = {
-        int(model.eq_obj1id[i]) for i in range(model.neq) if model.eq_type[i] == mujoco.mjtEq.mjEQ_JOINT
-    }
+    dependent = {int(model.eq_obj1id[i]) for i in range(model.neq) if model.eq_type[i] == mujoco.mjtEq.mjEQ_JOINT}
     return [j for j in range(model.njnt) if j not in dependent]
 
 

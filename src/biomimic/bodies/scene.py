@@ -29,16 +29,33 @@ class Floor:
 
 def _add_environment(spec: mujoco.MjSpec, floor: Floor) -> None:
     spec.add_texture(
-        name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-        width=512, height=512, rgb1=[0.32, 0.36, 0.40], rgb2=[0.24, 0.27, 0.30],
+        name="grid",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        width=512,
+        height=512,
+        rgb1=[0.32, 0.36, 0.40],
+        rgb2=[0.24, 0.27, 0.30],
     )
     spec.add_material(name="grid", textures=["", "grid"], texrepeat=[1, 1], texuniform=True, reflectance=0.05)
     spec.worldbody.add_geom(
-        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[floor.size, floor.size, 0.05],
-        material="grid", friction=list(floor.friction), contype=1, conaffinity=1, condim=3,
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[floor.size, floor.size, 0.05],
+        material="grid",
+        friction=list(floor.friction),
+        contype=1,
+        conaffinity=1,
+        condim=3,
     )
-    spec.worldbody.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0.2, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                             diffuse=[0.7, 0.7, 0.7], castshadow=False)
+    spec.worldbody.add_light(
+        name="sun",
+        pos=[0, 0, 4],
+        dir=[0, 0.2, -1],
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        diffuse=[0.7, 0.7, 0.7],
+        castshadow=False,
+    )
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 720
@@ -57,9 +74,7 @@ class Body:
         self.muscles = muscle_ids(m)
         self.mimic_site_ids = np.array([m.site(n).id for n, _ in self.info.mimic_sites], dtype=np.int64)
         self.root_body_id = m.body(self.info.root_body).id
-        self.foot_sensor_adr = np.array(
-            [m.sensor_adr[m.sensor(n).id] for n in self.info.foot_sensors], dtype=np.int64
-        )
+        self.foot_sensor_adr = np.array([m.sensor_adr[m.sensor(n).id] for n in self.info.foot_sensors], dtype=np.int64)
         self.joints = independent_joints(m)
         self.dof = degrees_of_freedom(m)
         self.mass = float(m.body_subtreemass[0])

@@ -114,8 +114,9 @@ class PPO:
                 policy_loss = torch.max(-mb_adv * ratio, -mb_adv * ratio.clamp(1 - cfg.clip, 1 + cfg.clip)).mean()
                 value = self.agent.value(obs[idx])
                 value_clipped = old_values[idx] + (value - old_values[idx]).clamp(-cfg.value_clip, cfg.value_clip)
-                value_loss = 0.5 * torch.max((value - returns[idx]).square(),
-                                             (value_clipped - returns[idx]).square()).mean()
+                value_loss = (
+                    0.5 * torch.max((value - returns[idx]).square(), (value_clipped - returns[idx]).square()).mean()
+                )
                 entropy = dist.entropy().sum(-1).mean()
                 loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
                 self.optimizer.zero_grad(set_to_none=True)
@@ -143,8 +144,12 @@ class PPO:
         return out
 
     def state_dict(self) -> dict:
-        return {"agent": self.agent.state_dict(), "normalizer": self.normalizer.state_dict(),
-                "optimizer": self.optimizer.state_dict(), "learning_rate": self.learning_rate}
+        return {
+            "agent": self.agent.state_dict(),
+            "normalizer": self.normalizer.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "learning_rate": self.learning_rate,
+        }
 
     def load_state_dict(self, state: dict) -> None:
         self.agent.load_state_dict(state["agent"])

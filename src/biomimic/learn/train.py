@@ -13,9 +13,9 @@ the curves have no duplicated steps. Environments restart from fresh reference-s
 from __future__ import annotations
 
 import csv
-import os
 import dataclasses
 import json
+import os
 import time
 import typing
 from dataclasses import dataclass, field
@@ -108,13 +108,21 @@ class Trainer:
 
         self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=self.global_step if resume else None)
 
+    def checkpoint_state(self) -> dict:
+        return {
+            "ppo": self.ppo.state_dict(),
+            "global_step": self.global_step,
+            "iteration": self.iteration,
+            "rng": rng_state(),
+            "obs_dim": self.task.obs_dim,
+            "act_dim": self.task.act_dim,
+        }
+
     def checkpoint(self) -> Path:
-        state = {"ppo": self.ppo.state_dict(), "global_step": self.global_step, "iteration": self.iteration,
-                 "rng": rng_state(), "obs_dim": self.task.obs_dim, "act_dim": self.task.act_dim}
-        return save_checkpoint(self.run_dir, state, self.global_step)
+        return save_checkpoint(self.run_dir, self.checkpoint_state(), self.global_step)
 
     def _collect(self, obs: torch.Tensor, stats: dict) -> tuple[Rollout, torch.Tensor, torch.Tensor]:
-        T, n = self.cfg.ppo.rollout_steps, self.task.num_envs
+        T = self.cfg.ppo.rollout_steps
         buf = {k: [] for k in ("obs", "actions", "logprobs", "values", "rewards", "dones")}
         raw_obs = []
         for _ in range(T):
@@ -123,8 +131,14 @@ class Trainer:
             obs, reward, terminated, truncated, info = self.task.step(action)
             if truncated.any():  # the episode did not fail: bootstrap from the value it had left
                 reward = reward + self.cfg.ppo.gamma * truncated * self.ppo.value(info["final_obs"])
-            for k, v in (("obs", nobs), ("actions", action), ("logprobs", logp), ("values", value),
-                         ("rewards", reward), ("dones", (terminated | truncated).float())):
+            for k, v in (
+                ("obs", nobs),
+                ("actions", action),
+                ("logprobs", logp),
+                ("values", value),
+                ("rewards", reward),
+                ("dones", (terminated | truncated).float()),
+            ):
                 buf[k].append(v)
             stats["returns"] += info["episode_return"].tolist()
             stats["lengths"] += info["episode_length"].tolist()
@@ -144,12 +158,24 @@ class Trainer:
         steps_per_iter = cfg.ppo.rollout_steps * self.task.num_envs
         obs = self.task.reset()
         metrics_path = self.run_dir / "metrics.csv"
-        bar = tqdm(total=cfg.ppo.total_steps, initial=self.global_step, unit="step", disable=not cfg.progress,
-                   dynamic_ncols=True, desc=self.run_dir.name)
+        bar = tqdm(
+            total=cfg.ppo.total_steps,
+            initial=self.global_step,
+            unit="step",
+            disable=not cfg.progress,
+            dynamic_ncols=True,
+            desc=self.run_dir.name,
+        )
         while self.global_step < cfg.ppo.total_steps:
             t0 = time.perf_counter()
-            stats = {"returns": [], "lengths": [], "success": [], "unstable": 0, "joint_error_deg": 0.0,
-                     "site_error_cm": 0.0}
+            stats = {
+                "returns": [],
+                "lengths": [],
+                "success": [],
+                "unstable": 0,
+                "joint_error_deg": 0.0,
+                "site_error_cm": 0.0,
+            }
             self.ppo.set_progress(self.global_step / cfg.ppo.total_steps)
             rollout, obs, last_value = self._collect(obs, stats)
             t1 = time.perf_counter()
@@ -160,8 +186,9 @@ class Trainer:
             row = self._metrics(stats, losses, rollout, steps_per_iter, t1 - t0, t2 - t0)
             self._log(row, metrics_path)
             bar.update(steps_per_iter)
-            bar.set_postfix(sps=f"{row['sps']:.0f}", ret=f"{row['episode_return']:.1f}",
-                            len=f"{row['episode_length']:.0f}")
+            bar.set_postfix(
+                sps=f"{row['sps']:.0f}", ret=f"{row['episode_return']:.1f}", len=f"{row['episode_length']:.0f}"
+            )
             if self.iteration % cfg.checkpoint_every == 0 or self.global_step >= cfg.ppo.total_steps:
                 self.checkpoint()
         bar.close()

@@ -180,11 +180,15 @@ class _StanceIK:
         from biomimic.bodies.registry import independent_joints
 
         self.model, self.data = model, mujoco.MjData(model)
-        self.free = [d for j in independent_joints(model) for d in
-                     range(model.jnt_dofadr[j], model.jnt_dofadr[j] + (6 if model.jnt_type[j] == 0 else 1))]
+        self.free = [
+            d
+            for j in independent_joints(model)
+            for d in range(model.jnt_dofadr[j], model.jnt_dofadr[j] + (6 if model.jnt_type[j] == 0 else 1))
+        ]
         self.hinge_q = np.array([model.jnt_qposadr[j] for j in independent_joints(model) if model.jnt_type[j] != 0])
-        self.hinge_col = np.array([self.free.index(model.jnt_dofadr[j]) for j in independent_joints(model)
-                                   if model.jnt_type[j] != 0])
+        self.hinge_col = np.array(
+            [self.free.index(model.jnt_dofadr[j]) for j in independent_joints(model) if model.jnt_type[j] != 0]
+        )
         self.sites = sites
         self.feet = feet
         self.jacp = np.zeros((3, model.nv))
@@ -193,8 +197,18 @@ class _StanceIK:
         mujoco.mj_jac(self.model, self.data, self.jacp, None, point, body)
         return self.jacp.copy()
 
-    def solve(self, q: np.ndarray, target: np.ndarray, anchors: dict[str, np.ndarray], iterations: int = 6,
-              w_posture: float = 1.0, w_root: float = 10.0, w_contact: float = 1e4, w_floor: float = 1e4, clearance: float = 0.004) -> np.ndarray:
+    def solve(
+        self,
+        q: np.ndarray,
+        target: np.ndarray,
+        anchors: dict[str, np.ndarray],
+        iterations: int = 6,
+        w_posture: float = 1.0,
+        w_root: float = 10.0,
+        w_contact: float = 1e4,
+        w_floor: float = 1e4,
+        clearance: float = 0.004,
+    ) -> np.ndarray:
         m, d = self.model, self.data
         q = q.copy()
         lifted: set[int] = set()  # floor rows stay on once used: switching them off makes GN chatter
@@ -286,8 +300,13 @@ def _solve_ik(model: mujoco.MjModel, sites: dict, targets: np.ndarray, stance: n
     return out
 
 
-def build_walk(body_name: str = "legs22", duration: float = 6.0, fps: float = 200.0, harmonics: int = 12,
-               speed: float | None = 1.25) -> Motion:
+def build_walk(
+    body_name: str = "legs22",
+    duration: float = 6.0,
+    fps: float = 200.0,
+    harmonics: int = 12,
+    speed: float | None = 1.25,
+) -> Motion:
     """Level walking for `body_name`, at least `duration` seconds of whole cycles at `fps`.
 
     The IK is geometric (per gait phase); time comes last. With `speed` set, the cycle lasts
@@ -318,8 +337,14 @@ def build_walk(body_name: str = "legs22", duration: float = 6.0, fps: float = 20
     closure = float(np.abs(solved[3 * frames_per_cycle, 2:] - solved[2 * frames_per_cycle, 2:]).max())
     source_period = frames_per_cycle / fps
     period = stride[0] / speed if speed else source_period
-    one_cycle = Motion(fps=frames_per_cycle / period, qpos=cycle, qvel=np.zeros((len(cycle), model.nv)),
-                       joint_names=body.joint_names, body=body_name, loop_offset=np.array([stride[0], 0.0, 0.0]))
+    one_cycle = Motion(
+        fps=frames_per_cycle / period,
+        qpos=cycle,
+        qvel=np.zeros((len(cycle), model.nv)),
+        joint_names=body.joint_names,
+        body=body_name,
+        loop_offset=np.array([stride[0], 0.0, 0.0]),
+    )
     cycle = one_cycle.resample(fps, model).qpos
     frames_per_cycle = cycle.shape[0]
     period = frames_per_cycle / fps
@@ -328,8 +353,13 @@ def build_walk(body_name: str = "legs22", duration: float = 6.0, fps: float = 20
     offset = np.array([stride[0], 0.0, 0.0])
     frames = np.concatenate([cycle + np.pad(offset * c, (0, model.nq - 3))[None] for c in range(n_cycles)])
     # Central differences on the configuration manifold, wrapping around the cycle.
-    wrap = np.concatenate([frames[-1:] - np.pad(offset * n_cycles, (0, model.nq - 3)), frames,
-                           frames[:1] + np.pad(offset * n_cycles, (0, model.nq - 3))])
+    wrap = np.concatenate(
+        [
+            frames[-1:] - np.pad(offset * n_cycles, (0, model.nq - 3)),
+            frames,
+            frames[:1] + np.pad(offset * n_cycles, (0, model.nq - 3)),
+        ]
+    )
     qvel = np.empty((frames.shape[0], model.nv))
     for t in range(frames.shape[0]):
         mujoco.mj_differentiatePos(model, qvel[t], 2.0 / fps, wrap[t], wrap[t + 2])
@@ -357,8 +387,13 @@ def build_walk(body_name: str = "legs22", duration: float = 6.0, fps: float = 20
         "exact; pelvis yaw relative to its cycle mean",
     }
     return Motion(
-        fps=fps, qpos=frames, qvel=qvel, joint_names=body.joint_names, body=body_name,
+        fps=fps,
+        qpos=frames,
+        qvel=qvel,
+        joint_names=body.joint_names,
+        body=body_name,
         site_names=[n for n, _ in body.info.mimic_sites],
         site_pos=site_positions(model, frames, body.mimic_site_ids),
-        loop_offset=offset * n_cycles, metadata=metadata,
+        loop_offset=offset * n_cycles,
+        metadata=metadata,
     )

@@ -95,8 +95,10 @@ def sole_samples(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.nd
         return c + axis @ R.T - np.array([0.0, 0.0, size[0]])
     if gtype == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
         theta, phi = np.meshgrid(np.linspace(0, np.pi, 13), np.linspace(0, 2 * np.pi, 24, endpoint=False))
-        local = np.stack([size[0] * np.sin(theta) * np.cos(phi), size[1] * np.sin(theta) * np.sin(phi),
-                          size[2] * np.cos(theta)], axis=-1).reshape(-1, 3)
+        local = np.stack(
+            [size[0] * np.sin(theta) * np.cos(phi), size[1] * np.sin(theta) * np.sin(phi), size[2] * np.cos(theta)],
+            axis=-1,
+        ).reshape(-1, 3)
         return c + local @ R.T
     if gtype == mujoco.mjtGeom.mjGEOM_BOX:
         corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size

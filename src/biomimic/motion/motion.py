@@ -63,9 +63,7 @@ class Motion:
             if not isinstance(arr, np.ndarray) or arr.ndim != 2:
                 raise MotionFormatError(f"{name} must be a 2-D array (frames, values), got shape {np.shape(arr)}")
         if self.qpos.shape[0] != self.qvel.shape[0]:
-            raise MotionFormatError(
-                f"qpos has {self.qpos.shape[0]} frames but qvel has {self.qvel.shape[0]}"
-            )
+            raise MotionFormatError(f"qpos has {self.qpos.shape[0]} frames but qvel has {self.qvel.shape[0]}")
         if self.qpos.shape[0] < 2:
             raise MotionFormatError(f"a motion needs at least 2 frames, got {self.qpos.shape[0]}")
         arrays = {"qpos": self.qpos, "qvel": self.qvel}
@@ -94,9 +92,7 @@ class Motion:
             )
         if list(self.joint_names) != model_joints:
             missing = [j for j in model_joints if j not in self.joint_names]
-            raise MotionFormatError(
-                f"motion joints do not match the model's joint order; missing: {missing[:5]}"
-            )
+            raise MotionFormatError(f"motion joints do not match the model's joint order; missing: {missing[:5]}")
         if self.qpos.shape[1] != model.nq or self.qvel.shape[1] != model.nv:
             raise MotionFormatError(
                 f"motion has qpos width {self.qpos.shape[1]} / qvel width {self.qvel.shape[1]}, "
@@ -203,6 +199,14 @@ class Motion:
         if src_sites is not None:
             site_pos = (1 - w[:, :, None]) * src_sites[i0] + w[:, :, None] * src_sites[i0 + 1]
         meta = dict(self.metadata, resampled_from_fps=self.fps)
-        return Motion(fps=fps, qpos=qpos, qvel=qvel, joint_names=list(self.joint_names), body=self.body,
-                      site_names=list(self.site_names), site_pos=site_pos,
-                      loop_offset=self.loop_offset, metadata=meta)
+        return Motion(
+            fps=fps,
+            qpos=qpos,
+            qvel=qvel,
+            joint_names=list(self.joint_names),
+            body=self.body,
+            site_names=list(self.site_names),
+            site_pos=site_pos,
+            loop_offset=self.loop_offset,
+            metadata=meta,
+        )

@@ -31,7 +31,9 @@ def track_feet(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[FootTrack, list
     xpos = np.empty((T, len(all_geoms), 3))
     xmat = np.empty((T, len(all_geoms), 3, 3))
     track = FootTrack(
-        height=np.empty((T, 2)), point=np.empty((T, 2, 3)), geom=np.empty((T, 2), dtype=np.int64),
+        height=np.empty((T, 2)),
+        point=np.empty((T, 2, 3)),
+        geom=np.empty((T, 2), dtype=np.int64),
         local=np.empty((T, 2, 3)),
     )
     for t in range(T):
@@ -88,7 +90,10 @@ class ContactQuality:
 
 
 def contact_quality(
-    model: mujoco.MjModel, qpos: np.ndarray, forward_axis: np.ndarray, stance: np.ndarray | None = None,
+    model: mujoco.MjModel,
+    qpos: np.ndarray,
+    forward_axis: np.ndarray,
+    stance: np.ndarray | None = None,
     contact_height: float = 0.01,
 ) -> ContactQuality:
     """Measure how well a walking motion respects a level floor at z = 0.

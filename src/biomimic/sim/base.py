@@ -32,7 +32,9 @@ class Simulator(Protocol):
     device: torch.device
     control_dt: float
 
-    def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, act: torch.Tensor | None = None) -> None:
+    def reset(
+        self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, act: torch.Tensor | None = None
+    ) -> None:
         """Put environments `env_ids` into the given states (and recompute derived quantities)."""
 
     def step(self, ctrl: torch.Tensor) -> torch.Tensor:

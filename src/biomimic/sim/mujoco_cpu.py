@@ -17,8 +17,15 @@ from biomimic.sim.base import SimState
 
 
 class MujocoCPUSimulator:
-    def __init__(self, model: mujoco.MjModel, num_envs: int, substeps: int, site_ids: np.ndarray,
-                 nthread: int = 0, device: str = "cpu"):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        num_envs: int,
+        substeps: int,
+        site_ids: np.ndarray,
+        nthread: int = 0,
+        device: str = "cpu",
+    ):
         self.model = model
         self.num_envs = num_envs
         self.substeps = substeps
@@ -52,8 +59,9 @@ class MujocoCPUSimulator:
     def _t(self, array: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32)).to(self.device)
 
-    def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor,
-              act: torch.Tensor | None = None) -> None:
+    def reset(
+        self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, act: torch.Tensor | None = None
+    ) -> None:
         ids = env_ids.cpu().numpy().astype(np.int64)
         if len(ids) == 0:
             return

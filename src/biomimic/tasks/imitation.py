@@ -5,7 +5,8 @@ Interface (rsl_rl-like, all torch, one row per environment):
     obs, reward, terminated, truncated, info = task.step(action)
 Environments that end are reset inside `step` (reference state initialization at a random
 phase); when an episode was truncated, `info["final_obs"]` holds the observations before that
-reset (else None), for bootstrapping the value of truncated episodes. Actions are muscle excitations: `ctrl = clip(0.5 + 0.5 a, 0, 1)`.
+reset (else None), for bootstrapping the value of truncated episodes.
+Actions are muscle excitations: `ctrl = clip(0.5 + 0.5 a, 0, 1)`.
 """
 
 from __future__ import annotations
@@ -59,15 +60,22 @@ class ImitationTask:
         self.cfg = cfg
         self.body = body or load_body(cfg.body)
         model = self.body.model
-        self.sim = sim or MujocoCPUSimulator(model, cfg.num_envs, self.body.control_substeps,
-                                             self.body.mimic_site_ids, nthread=cfg.nthread)
+        self.sim = sim or MujocoCPUSimulator(
+            model, cfg.num_envs, self.body.control_substeps, self.body.mimic_site_ids, nthread=cfg.nthread
+        )
         self.num_envs = self.sim.num_envs
         self.device = self.sim.device
         self.dt = self.sim.control_dt
         self.free_root = model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
         self.forward_axis = torch.as_tensor(self.body.info.forward_axis, dtype=torch.float32, device=self.device)
-        self.ref = ReferenceTrajectory(load_motion(cfg.motion, cfg.body), model, self.body.mimic_site_ids,
-                                       self.dt, self.device, relative=lambda q, p: self._frame(q, p).rel_sites)
+        self.ref = ReferenceTrajectory(
+            load_motion(cfg.motion, cfg.body),
+            model,
+            self.body.mimic_site_ids,
+            self.dt,
+            self.device,
+            relative=lambda q, p: self._frame(q, p).rel_sites,
+        )
         hinge = [j for j in self.body.joints if model.jnt_type[j] in (2, 3)]  # slide, hinge
         self.joint_qadr = torch.as_tensor(model.jnt_qposadr[hinge], device=self.device)
         self.joint_vadr = torch.as_tensor(model.jnt_dofadr[hinge], device=self.device)
@@ -146,8 +154,9 @@ class ImitationTask:
         return torch.nan_to_num(self._observe(s, frame), nan=0.0, posinf=0.0, neginf=0.0)
 
     # --- reward and termination -----------------------------------------------------------
-    def _errors(self, s: SimState, frame: Frame, ref: ReferenceFrame) -> tuple[dict[str, torch.Tensor], torch.Tensor,
-                                                                            torch.Tensor]:
+    def _errors(
+        self, s: SimState, frame: Frame, ref: ReferenceFrame
+    ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]:
         sim_rel = frame.rel_sites
         sim_rel_vel = (sim_rel - self.prev_rel) / self.dt
         self.prev_rel = sim_rel

@@ -33,8 +33,15 @@ class ReferenceTrajectory:
     `(f // T) * loop_offset`, so a 6 s walk can be tracked for as long as an episode lasts.
     """
 
-    def __init__(self, motion: Motion, model: mujoco.MjModel, site_ids: np.ndarray, control_dt: float,
-                 device: torch.device, relative: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]):
+    def __init__(
+        self,
+        motion: Motion,
+        model: mujoco.MjModel,
+        site_ids: np.ndarray,
+        control_dt: float,
+        device: torch.device,
+        relative: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+    ):
         """`relative(qpos, site_pos)` gives site positions relative to the root in its heading
         frame; it is applied to every frame once here, so lookups are plain indexing."""
         motion.check_body(model)
@@ -56,8 +63,15 @@ class ReferenceTrajectory:
         self.loop_offset = as_t(m.loop_offset if m.cyclic else np.zeros(3))
         self.motion = m
         # One packed row per frame, so that a lookup is a single gather (this runs every step).
-        fields = {"qpos": self.qpos, "qvel": self.qvel, "site_pos": self.site_pos, "site_mat": self.site_mat,
-                  "rel_site_pos": self.rel_site_pos, "rel_site_vel": self.rel_site_vel, "root_pos": self.root_pos}
+        fields = {
+            "qpos": self.qpos,
+            "qvel": self.qvel,
+            "site_pos": self.site_pos,
+            "site_mat": self.site_mat,
+            "rel_site_pos": self.rel_site_pos,
+            "rel_site_vel": self.rel_site_vel,
+            "root_pos": self.root_pos,
+        }
         self._shapes = {k: v.shape[1:] for k, v in fields.items()}
         self._table = torch.cat([v.reshape(self.num_frames, -1) for v in fields.values()], dim=1)
 

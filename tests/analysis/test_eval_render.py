@@ -1,0 +1,58 @@
+import json
+
+import imageio.v3 as iio
+import pytest
+
+from biomimic.analysis.evaluate import evaluate
+from biomimic.analysis.plots import plot_learning_curves
+from biomimic.analysis.render import render
+from biomimic.cli import main
+from biomimic.learn.ppo import PPOConfig
+from biomimic.learn.train import TrainConfig, train
+from biomimic.tasks import ImitationConfig
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    cfg = TrainConfig(
+        task=ImitationConfig(num_envs=4, nthread=2),
+        runs_dir=str(tmp_path_factory.mktemp("runs")),
+        run_name="tiny",
+        ppo=PPOConfig(total_steps=256, rollout_steps=16, width=32, blocks=1),
+        progress=False,
+    )
+    return train(cfg)
+
+
+def test_eval_metrics(run):
+    result = evaluate(run, num_envs=3, episode_steps=40, progress=False)
+    assert 0.0 <= result["success_rate"] <= 1.0
+    assert 0.0 < result["frame_coverage"] <= 1.0
+    assert 0 < result["episode_length_mean"] <= 40
+    for key in (
+        "joint_angle_error_deg",
+        "joint_velocity_error_deg_s",
+        "relative_site_error_cm",
+        "mean_muscle_activation",
+    ):
+        assert result[key] >= 0.0
+    assert 0.0 < result["mean_muscle_activation"] < 1.0
+
+
+def test_eval_cli_writes_json(run, capsys):
+    assert main(["eval", str(run), "--num-envs", "2", "--episode-steps", "10"]) == 0
+    written = json.loads((run / "eval.json").read_text())
+    assert written["episodes"] == 2 and "success_rate" in capsys.readouterr().out
+
+
+def test_render_writes_a_video(run, tmp_path):
+    out = render(run, tmp_path / "v.mp4", seconds=0.3, width=160, height=120, progress=False)
+    frames = list(iio.imiter(out))
+    assert len(frames) == 30
+    assert frames[0].shape == (120, 160, 3)
+    assert frames[0].std() > 5  # not a blank image
+
+
+def test_learning_curve_png(run):
+    out = plot_learning_curves(run)
+    assert out.is_file() and out.read_bytes()[:4] == b"\x89PNG"
