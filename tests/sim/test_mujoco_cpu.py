@@ -63,3 +63,38 @@ def test_reset_rejects_nan_state(legs22):
     q[0, 5] = float("nan")
     with pytest.raises(ValueError, match=r"environments \[0\]"):
         sim.reset(torch.tensor([0]), q, torch.zeros(1, legs22.model.nv))
+
+
+def test_site_velocity_matches_mujoco(legs22, walk):
+    import mujoco
+
+    sim = _sim(legs22, 2)
+    q = torch.as_tensor(walk.qpos[[100, 300]], dtype=torch.float32)
+    v = torch.as_tensor(walk.qvel[[100, 300]], dtype=torch.float32)
+    sim.reset(torch.tensor([0, 1]), q, v)
+    sim.step(torch.full((2, legs22.model.nu), 0.3))
+    state = sim.state()
+    data = sim.batch.get_data(1)
+    vel = np.zeros(6)
+    for k, site in enumerate(legs22.mimic_site_ids):
+        mujoco.mj_objectVelocity(legs22.model, data, mujoco.mjtObj.mjOBJ_SITE, int(site), vel, 0)
+        np.testing.assert_allclose(state.site_vel[1, k].numpy(), vel[3:], atol=1e-4)
+    assert state.site_vel.norm(dim=-1).max() > 0.5  # the walk moves
+
+
+def test_foot_forces_from_touch_sensors(legs22, walk):
+    sim = MujocoCPUSimulator(
+        legs22.model,
+        1,
+        legs22.control_substeps,
+        legs22.mimic_site_ids,
+        nthread=1,
+        foot_sensor_adr=legs22.foot_sensor_adr,
+    )
+    q = torch.as_tensor(walk.qpos[[0]], dtype=torch.float32)
+    sim.reset(torch.tensor([0]), q, torch.zeros(1, legs22.model.nv))
+    for _ in range(5):
+        sim.step(torch.full((1, legs22.model.nu), 0.2))
+    force = sim.state().foot_force
+    assert force.shape == (1, 4)
+    assert 100.0 < float(force.sum()) < 5000.0  # standing on the floor carries body weight, roughly

@@ -21,7 +21,9 @@ class SimState:
     act: torch.Tensor  # (N, na) muscle activations
     site_pos: torch.Tensor  # (N, S, 3) tracked (mimic) sites, world frame
     site_mat: torch.Tensor  # (N, S, 3, 3)
+    site_vel: torch.Tensor  # (N, S, 3) linear velocity of the tracked sites, world frame
     sensordata: torch.Tensor  # (N, nsensordata): touch sensors etc.
+    foot_force: torch.Tensor  # (N, F) normal contact force on each foot touch sensor (N)
     muscle_length: torch.Tensor  # (N, nu)
     muscle_velocity: torch.Tensor  # (N, nu)
     muscle_force: torch.Tensor  # (N, nu)

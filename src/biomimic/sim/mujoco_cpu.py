@@ -25,6 +25,7 @@ class MujocoCPUSimulator:
         site_ids: np.ndarray,
         nthread: int = 0,
         device: str = "cpu",
+        foot_sensor_adr: np.ndarray | None = None,
     ):
         self.model = model
         self.num_envs = num_envs
@@ -42,6 +43,8 @@ class MujocoCPUSimulator:
         for i, q in enumerate(site_quat):
             mujoco.mju_quat2Mat(local_mat[i], q)
         self._site_local_mat = torch.as_tensor(local_mat.reshape(-1, 3, 3), dtype=torch.float32)
+        self._site_root = model.body_rootid[self._site_body]
+        self._foot_adr = np.asarray(foot_sensor_adr if foot_sensor_adr is not None else [], dtype=np.int64)
         self.batch = mujoco.batch.Batch(model, num_envs, nthread=self.nthread, persistent=True)
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
@@ -50,7 +53,16 @@ class MujocoCPUSimulator:
         self._time = self.batch.bind("time")
         self._outputs = {
             name: self.batch.bind(name)
-            for name in ("xpos", "xmat", "sensordata", "actuator_length", "actuator_velocity", "actuator_force")
+            for name in (
+                "xpos",
+                "xmat",
+                "cvel",
+                "subtree_com",
+                "sensordata",
+                "actuator_length",
+                "actuator_velocity",
+                "actuator_force",
+            )
         }
         self.batch.reset()
         self._state: SimState | None = None
@@ -96,13 +108,21 @@ class MujocoCPUSimulator:
         n = self.num_envs
         body_pos = self._t(o["xpos"].reshape(n, -1, 3)[rows][:, self._site_body])
         body_mat = self._t(o["xmat"].reshape(n, -1, 3, 3)[rows][:, self._site_body])
+        site_pos = body_pos + (body_mat @ self._site_local_pos.unsqueeze(-1)).squeeze(-1)
+        # cvel is (angular, linear) velocity about the kinematic tree's subtree centre of mass.
+        cvel = self._t(o["cvel"].reshape(n, -1, 6)[rows][:, self._site_body])
+        com = self._t(o["subtree_com"].reshape(n, -1, 3)[rows][:, self._site_root])
+        site_vel = cvel[..., 3:] + torch.cross(cvel[..., :3], site_pos - com, dim=-1)
+        sensordata = self._t(o["sensordata"][rows])
         return SimState(
             qpos=self._t(self._qpos[rows]),
             qvel=self._t(self._qvel[rows]),
             act=self._t(self._act[rows]),
-            site_pos=body_pos + (body_mat @ self._site_local_pos.unsqueeze(-1)).squeeze(-1),
+            site_pos=site_pos,
             site_mat=body_mat @ self._site_local_mat,
-            sensordata=self._t(o["sensordata"][rows]),
+            site_vel=site_vel,
+            sensordata=sensordata,
+            foot_force=sensordata[:, self._foot_adr],
             muscle_length=self._t(o["actuator_length"][rows]),
             muscle_velocity=self._t(o["actuator_velocity"][rows]),
             muscle_force=self._t(o["actuator_force"][rows]),

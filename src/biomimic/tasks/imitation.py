@@ -61,7 +61,12 @@ class ImitationTask:
         self.body = body or load_body(cfg.body)
         model = self.body.model
         self.sim = sim or MujocoCPUSimulator(
-            model, cfg.num_envs, self.body.control_substeps, self.body.mimic_site_ids, nthread=cfg.nthread
+            model,
+            cfg.num_envs,
+            self.body.control_substeps,
+            self.body.mimic_site_ids,
+            nthread=cfg.nthread,
+            foot_sensor_adr=self.body.foot_sensor_adr,
         )
         self.num_envs = self.sim.num_envs
         self.device = self.sim.device
@@ -79,7 +84,6 @@ class ImitationTask:
         hinge = [j for j in self.body.joints if model.jnt_type[j] in (2, 3)]  # slide, hinge
         self.joint_qadr = torch.as_tensor(model.jnt_qposadr[hinge], device=self.device)
         self.joint_vadr = torch.as_tensor(model.jnt_dofadr[hinge], device=self.device)
-        self.foot_adr = torch.as_tensor(self.body.foot_sensor_adr, device=self.device)
         self.future = torch.as_tensor(cfg.future_steps, device=self.device)
         self.act_dim = model.nu
         self.generator = torch.Generator(device="cpu").manual_seed(cfg.seed)
@@ -145,8 +149,8 @@ class ImitationTask:
             fut.qpos[:, :, self.joint_qadr].flatten(1),
             self.prev_action,
         ]
-        if len(self.foot_adr):
-            parts.append(torch.log1p(s.sensordata[:, self.foot_adr].clamp_min(0.0) / 100.0))
+        if s.foot_force.shape[1]:
+            parts.append(torch.log1p(s.foot_force.clamp_min(0.0) / 100.0))
         return torch.cat(parts, dim=1).reshape(n, -1)
 
     def _safe_observe(self, s: SimState, frame: Frame) -> torch.Tensor:
