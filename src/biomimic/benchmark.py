@@ -89,16 +89,7 @@ class _Train:
         self.steps = cfg.ppo.rollout_steps * num_envs
 
     def __call__(self) -> None:
-        stats = {
-            "returns": [],
-            "lengths": [],
-            "success": [],
-            "unstable": 0,
-            "joint_error_deg": 0.0,
-            "site_error_cm": 0.0,
-        }
-        rollout, self.obs, last_value = self.trainer._collect(self.obs, stats)
-        self.trainer.ppo.update(rollout, last_value)
+        self.obs = self.trainer.iterate(self.obs)[0]
 
 
 def measure(body: str, num_envs: int, cfg: BenchConfig, tmp: Path) -> dict:

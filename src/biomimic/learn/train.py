@@ -153,6 +153,24 @@ class Trainer:
         rollout = Rollout(**{k: torch.stack(v) for k, v in buf.items()})
         return rollout, obs, self.ppo.value(obs)
 
+    def iterate(self, obs: torch.Tensor):
+        """One PPO iteration: a rollout from `obs`, then an update. Returns the next observation,
+        the rollout's episode statistics, the losses, the rollout and (collect, total) seconds."""
+        t0 = time.perf_counter()
+        stats = {
+            "returns": [],
+            "lengths": [],
+            "success": [],
+            "unstable": 0,
+            "joint_error_deg": 0.0,
+            "site_error_cm": 0.0,
+        }
+        self.ppo.set_progress(self.global_step / self.cfg.ppo.total_steps)
+        rollout, obs, last_value = self._collect(obs, stats)
+        t1 = time.perf_counter()
+        losses = self.ppo.update(rollout, last_value)
+        return obs, stats, losses, rollout, (t1 - t0, time.perf_counter() - t0)
+
     def train(self) -> Path:
         cfg = self.cfg
         steps_per_iter = cfg.ppo.rollout_steps * self.task.num_envs
@@ -167,23 +185,10 @@ class Trainer:
             desc=self.run_dir.name,
         )
         while self.global_step < cfg.ppo.total_steps:
-            t0 = time.perf_counter()
-            stats = {
-                "returns": [],
-                "lengths": [],
-                "success": [],
-                "unstable": 0,
-                "joint_error_deg": 0.0,
-                "site_error_cm": 0.0,
-            }
-            self.ppo.set_progress(self.global_step / cfg.ppo.total_steps)
-            rollout, obs, last_value = self._collect(obs, stats)
-            t1 = time.perf_counter()
-            losses = self.ppo.update(rollout, last_value)
-            t2 = time.perf_counter()
+            obs, stats, losses, rollout, (collect_s, total_s) = self.iterate(obs)
             self.global_step += steps_per_iter
             self.iteration += 1
-            row = self._metrics(stats, losses, rollout, steps_per_iter, t1 - t0, t2 - t0)
+            row = self._metrics(stats, losses, rollout, steps_per_iter, collect_s, total_s)
             self._log(row, metrics_path)
             bar.update(steps_per_iter)
             bar.set_postfix(
