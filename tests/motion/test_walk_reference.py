@@ -28,7 +28,7 @@ def test_joints_within_limits(walk, legs22):
         assert lo - 1e-9 <= q.min() and q.max() <= hi + 1e-9, m.joint(j).name
 
 
-@pytest.mark.parametrize("body_name", ["legs22", "myolegs"])
+@pytest.mark.parametrize("body_name", ["legs22", "myolegs", "myofullbody"])
 def test_feet_on_floor_without_sliding(body_name):
     body = load_body(body_name)
     motion = load_motion("walk", body_name)
@@ -37,8 +37,7 @@ def test_feet_on_floor_without_sliding(body_name):
     phase = (np.arange(motion.num_frames) / motion.fps / period) % 1.0
     stance = stance_labels(load_gait_table(), phase, motion.metadata["fourier_harmonics"])
     q = contact_quality(body.model, motion.qpos, body.info.forward_axis, stance=stance)
-    limit = 0.01 if body_name == "legs22" else 0.013  # myolegs: see docs/motion.md
-    assert q.max_penetration_m < limit
+    assert q.max_penetration_m < 0.01
     assert q.max_stance_float_m < 0.01
     assert q.max_support_float_m < 0.01
     assert q.max_stance_slide_m < 0.02

@@ -13,6 +13,7 @@ floor and the foot in contact does not slide (it rolls about its contact point),
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from importlib.resources import files
 
 import mujoco
@@ -131,17 +132,17 @@ def _cycle_poses(model: mujoco.MjModel, body, table, phase: np.ndarray, harmonic
     return qpos
 
 
-def _ik_model(body) -> tuple[mujoco.MjModel, dict[str, tuple[str, str]]]:
+def _ik_model(body) -> tuple[mujoco.MjModel, dict[str, tuple[str, ...]]]:
     """The body's scene with heel and toe marker sites on each sole, for the contact tasks."""
     spec = build_spec(body.name)
     sites = {}
     for side, markers in sole_markers(body.model, body.info.forward_axis).items():
         names = []
-        for label, (b, local) in zip(("heel", "toe"), markers, strict=True):
+        for label, (b, local) in zip(("heel", "toe", "toe2"), markers, strict=True):
             name = f"ik_{label}_{side[0]}"
             spec.body(body.model.body(b).name).add_site(name=name, pos=local.tolist(), size=[0.005, 0, 0])
             names.append(name)
-        sites[side[0]] = (names[0], names[1])
+        sites[side[0]] = tuple(names)
     return spec.compile(), sites
 
 
@@ -176,7 +177,7 @@ class _StanceIK:
     penetration) and coupled knee joints that stay exactly on their constraint.
     """
 
-    def __init__(self, model: mujoco.MjModel, sites: dict, feet: list[np.ndarray]):
+    def __init__(self, model: mujoco.MjModel, sites: dict, feet: list[np.ndarray], floor_when_pinned: bool):
         from biomimic.bodies.registry import independent_joints
 
         self.model, self.data = model, mujoco.MjData(model)
@@ -191,6 +192,7 @@ class _StanceIK:
         )
         self.sites = sites
         self.feet = feet
+        self.floor_when_pinned = floor_when_pinned
         self.jacp = np.zeros((3, model.nv))
 
     def _point_jacobian(self, point: np.ndarray, body: int) -> np.ndarray:
@@ -205,7 +207,7 @@ class _StanceIK:
         iterations: int = 6,
         w_posture: float = 1.0,
         w_root: float = 10.0,
-        w_contact: float = 1e4,
+        w_contact: float = 1e5,
         w_floor: float = 1e4,
         clearance: float = 0.004,
     ) -> np.ndarray:
@@ -237,19 +239,22 @@ class _StanceIK:
                 Jp = self._point_jacobian(d.site_xpos[sid], m.site_bodyid[sid]) @ C
                 rows.append(np.sqrt(w_contact) * Jp)
                 res.append(np.sqrt(w_contact) * (d.site_xpos[sid] - anchor))
-            # A swinging foot stays above the floor: a penalty that starts `clearance` above it
-            # (so that the Gauss-Newton steps settle above zero instead of chattering across it).
+            # No foot goes through the floor: a penalty that starts `clearance` above it for a
+            # swinging foot (so Gauss-Newton settles above zero instead of chattering across it)
+            # and at the floor itself for a foot in contact (its pinned markers lie on it).
             for side, geoms in zip(("r", "l"), self.feet, strict=True):
-                if any(name in anchors for name in self.sites[side]):
+                pinned = any(name in anchors for name in self.sites[side])
+                if pinned and not self.floor_when_pinned:
                     continue
+                level = 0.0 if pinned else clearance
                 for g in geoms:
                     pts = sole_samples(m, d, g)
                     low = pts[int(np.argmin(pts[:, 2]))]
-                    if low[2] < clearance or g in lifted:
+                    if low[2] < level or g in lifted:
                         lifted.add(g)
                         Jz = (self._point_jacobian(low, int(m.geom_bodyid[g])) @ C)[2:3]
                         rows.append(np.sqrt(w_floor) * Jz)
-                        res.append(np.sqrt(w_floor) * (low[2:3] - clearance))
+                        res.append(np.sqrt(w_floor) * (low[2:3] - level))
             A, r = np.vstack(rows), np.concatenate(res)
             step = -np.linalg.solve(A.T @ A + 1e-4 * np.eye(A.shape[1]), A.T @ r)
             mujoco.mj_integratePos(m, q, C @ step, 1.0)
@@ -274,11 +279,26 @@ def _stance_fraction(stance: np.ndarray) -> np.ndarray:
     return frac
 
 
-def _solve_ik(model: mujoco.MjModel, sites: dict, targets: np.ndarray, stance: np.ndarray) -> np.ndarray:
+@dataclass(frozen=True)
+class IKVariant:
+    """How stance is pinned. Mesh feet (legs22) do best on one toe point with the floor term off
+    for the pinned foot; ellipsoid soles (myolegs) need two toe points, or a foot on its toes
+    turns about that one point, and the floor term, or their curved sole sinks in."""
+
+    toe_points: int
+    floor_when_pinned: bool
+
+
+IK_VARIANTS = (IKVariant(toe_points=1, floor_when_pinned=False), IKVariant(toe_points=2, floor_when_pinned=True))
+
+
+def _solve_ik(model: mujoco.MjModel, sites: dict, targets: np.ndarray, stance: np.ndarray,
+              variant: IKVariant) -> np.ndarray:
     """Track the data pose while stance heel/toe points stay fixed on the floor and no foot goes
     through it, frame by frame, each frame warm-started from the last."""
     feet = [collision_geoms(model, prefixes) for prefixes in FOOT_BODIES.values()]
-    ik = _StanceIK(model, sites, feet)
+    sites = {side: names[: 1 + variant.toe_points] for side, names in sites.items()}
+    ik = _StanceIK(model, sites, feet, variant.floor_when_pinned)
     frac = _stance_fraction(stance)
     anchors: dict[str, np.ndarray] = {}
     data = mujoco.MjData(model)
@@ -288,7 +308,8 @@ def _solve_ik(model: mujoco.MjModel, sites: dict, targets: np.ndarray, stance: n
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
         for f, side in enumerate(("r", "l")):
-            for name, (lo, hi) in zip(sites[side], (HEEL_CONTACT, TOE_CONTACT), strict=True):
+            windows = (HEEL_CONTACT, TOE_CONTACT, TOE_CONTACT)[: len(sites[side])]
+            for name, (lo, hi) in zip(sites[side], windows, strict=True):
                 low = data.site(name).xpos[2] < 0.01
                 if stance[t, f] and frac[t, f] <= hi and (frac[t, f] >= lo or low):
                     if name not in anchors:
@@ -328,8 +349,16 @@ def build_walk(
     track, _, _, _ = track_feet(model, targets[:1])
     targets[:, 2] = -track.height.min()
     ik_model, sites = _ik_model(body)
-    solved = _solve_ik(ik_model, sites, targets, stance_labels(table, phase, harmonics))
-    cycle = solved[2 * frames_per_cycle : 3 * frames_per_cycle].copy()
+    stance_ik = stance_labels(table, phase, harmonics)
+    kept = slice(2 * frames_per_cycle, 3 * frames_per_cycle)
+    candidates = []
+    for variant in IK_VARIANTS:
+        solved = _solve_ik(ik_model, sites, targets, stance_ik, variant)
+        q = contact_quality(model, solved[kept], body.info.forward_axis, stance=stance_ik[kept])
+        score = max(q.max_penetration_m / 0.01, q.max_stance_float_m / 0.01, q.max_stance_slide_m / 0.02)
+        candidates.append((score, variant, solved))
+    score, variant, solved = min(candidates, key=lambda c: c[0])
+    cycle = solved[kept].copy()
     stride = solved[3 * frames_per_cycle, :3] - solved[2 * frames_per_cycle, :3]
     # Straighten the path: remove what lateral drift is left over a cycle.
     cycle[:, 1] -= np.arange(frames_per_cycle) / frames_per_cycle * stride[1]
@@ -382,6 +411,8 @@ def build_walk(
         "cycles": n_cycles,
         "contact_quality": quality.as_dict(),
         "cycle_closure_error": closure,
+        "ik_variant": {"toe_points": variant.toe_points, "floor_when_pinned": variant.floor_when_pinned},
+        "ik_variant_scores": [round(c[0], 3) for c in candidates],
         "notes": "joint angles fitted to the data, then Gauss-Newton IK keeps stance heel/toe "
         "points fixed on the floor (heel, then both, then toe), feet above the floor, joint couplings "
         "exact; pelvis yaw relative to its cycle mean",

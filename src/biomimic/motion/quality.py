@@ -54,8 +54,10 @@ def track_feet(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[FootTrack, list
 
 
 def sole_markers(model: mujoco.MjModel, forward_axis: np.ndarray) -> dict[str, list[tuple[int, np.ndarray]]]:
-    """Heel and toe markers per foot: the rearmost and foremost points of the sole at qpos0,
-    as (body id, position in that body's frame). Used to pin contacts and to measure skating."""
+    """Heel and two toe markers per foot, as (body id, position in that body's frame): the
+    rearmost and foremost points of the sole at qpos0, and the forefoot sole point furthest to
+    the side of the foremost one (two toe points keep a foot on its toes from turning about a
+    single point). Used to pin contacts and to measure skating."""
     from biomimic.motion.kinematics import sole_samples
 
     data = mujoco.MjData(model)
@@ -71,8 +73,11 @@ def sole_markers(model: mujoco.MjModel, forward_axis: np.ndarray) -> dict[str, l
         points, owners = np.concatenate(points), np.array(owners)
         sole = np.flatnonzero(points[:, 2] < points[:, 2].min() + 0.003)
         along = points[sole] @ fwd
+        heel, toe = sole[np.argmin(along)], sole[np.argmax(along)]
+        forefoot = sole[along > along.max() - 0.04]
+        toe_side = forefoot[np.argmax(np.linalg.norm(np.cross(points[forefoot] - points[toe], fwd), axis=1))]
         markers[side] = []
-        for i in (sole[np.argmin(along)], sole[np.argmax(along)]):
+        for i in (heel, toe, toe_side):
             b = owners[i]
             markers[side].append((int(b), data.xmat[b].reshape(3, 3).T @ (points[i] - data.xpos[b])))
     return markers
@@ -109,7 +114,8 @@ def contact_quality(
         stance = track.height < contact_height
     markers = sole_markers(model, forward_axis)
     data = mujoco.MjData(model)
-    marker_pos = np.empty((qpos.shape[0], 2, 2, 3))
+    count = len(markers["right"])
+    marker_pos = np.empty((qpos.shape[0], 2, count, 3))
     for t in range(qpos.shape[0]):
         data.qpos[:] = qpos[t]
         mujoco.mj_kinematics(model, data)
@@ -118,7 +124,7 @@ def contact_quality(
                 marker_pos[t, f, k] = data.xpos[b] + data.xmat[b].reshape(3, 3) @ local
     slide_max = 0.0
     for f in range(2):
-        for k in range(2):
+        for k in range(count):
             touch = None
             for t in range(qpos.shape[0]):
                 if stance[t, f] and marker_pos[t, f, k, 2] < contact_height:
