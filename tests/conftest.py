@@ -1,7 +1,3 @@
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 import pytest  # noqa: E402
 import torch  # noqa: E402
 

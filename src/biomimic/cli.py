@@ -60,8 +60,9 @@ class Render:
     run: tyro.conf.Positional[Path]
     out: Path | None = None
     seconds: float = 6.0
-    width: int = 960
-    height: int = 540
+    width: int = 640
+    height: int = 360
+    fps: int = 50
     seed: int = 0
     checkpoint: str = "latest.pt"
 
@@ -74,6 +75,7 @@ class Render:
             self.seconds,
             self.width,
             self.height,
+            fps=self.fps,
             seed=self.seed,
             checkpoint=self.checkpoint,
         )

@@ -48,7 +48,7 @@ def test_eval_cli_writes_json(run, capsys):
 def test_render_writes_a_video(run, tmp_path):
     out = render(run, tmp_path / "v.mp4", seconds=0.3, width=160, height=120, progress=False)
     frames = list(iio.imiter(out))
-    assert len(frames) == 30
+    assert len(frames) == 15  # 0.3 s at the default 50 frames per second
     assert frames[0].shape == (120, 160, 3)
     assert frames[0].std() > 5  # not a blank image
 

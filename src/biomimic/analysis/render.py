@@ -2,61 +2,74 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless CPU rendering (Mesa); must precede mujoco's GL setup
+import imageio.v2 as imageio
+import mujoco
+import numpy as np
+from tqdm import tqdm
 
-import imageio.v2 as imageio  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-from biomimic.analysis.policy import load_policy  # noqa: E402
+from biomimic.analysis.policy import load_policy
+from biomimic.errors import BioMimicError
 
 
 def render(
     run_dir: Path,
     out: Path,
     seconds: float = 6.0,
-    width: int = 960,
-    height: int = 540,
+    width: int = 640,
+    height: int = 360,
+    fps: int = 50,
     ghost_offset: float = 1.0,
     seed: int = 0,
     checkpoint: str = "latest.pt",
     progress: bool = True,
 ) -> Path:
+    """`fps` frames per second of video; the policy runs at the control rate in between."""
     steps = int(seconds * 100)
     _, task, ppo = load_policy(Path(run_dir), 1, steps, seed, checkpoint)
     model = task.body.model
-    renderer = mujoco.Renderer(model, height, width)
+    try:
+        renderer = mujoco.Renderer(model, height, width)
+    except mujoco.FatalError as err:
+        raise BioMimicError(
+            f"offscreen rendering failed ({err}); set MUJOCO_GL=egl (or osmesa) before mujoco is first imported"
+        ) from err
     ref_data = mujoco.MjData(model)
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-    camera.distance, camera.azimuth, camera.elevation = 4.0, 90.0, -12.0
+    camera.distance, camera.azimuth, camera.elevation = 4.5, 60.0, -15.0
     option, perturb = mujoco.MjvOption(), mujoco.MjvPerturb()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fps = int(round(1.0 / task.dt))
+    every = max(1, int(round(1.0 / task.dt / fps)))
     obs = task.reset()
-    with imageio.get_writer(out, fps=fps, codec="libx264", quality=7, macro_block_size=8) as writer:
-        for _ in tqdm(range(steps), desc="render", disable=not progress):
-            sim_data = task.sim.batch.get_data(0)
-            frame = task.ref.at(task.start + task.t)
-            ref_data.qpos[:] = frame.qpos[0].numpy()
-            if task.free_root:
-                ref_data.qpos[1] += ghost_offset
-            mujoco.mj_kinematics(model, ref_data)
-            camera.lookat[:] = (
-                sim_data.qpos[:3] + np.array([0.0, ghost_offset / 2, -0.2]) if task.free_root else np.zeros(3)
-            )
-            renderer.update_scene(sim_data, camera=camera)
-            scene = renderer.scene
-            first = scene.ngeom
-            mujoco.mjv_addGeoms(model, ref_data, option, perturb, mujoco.mjtCatBit.mjCAT_DYNAMIC, scene)
-            for i in range(first, scene.ngeom):
-                scene.geoms[i].rgba[:] = (0.35, 0.6, 1.0, 0.45)
-            writer.append_data(renderer.render())
-            obs, _, terminated, truncated, _ = task.step(ppo.act_deterministic(obs))
+    with imageio.get_writer(
+        out, fps=round(1.0 / task.dt / every), codec="libx264", quality=7, macro_block_size=8
+    ) as writer:
+        for step in tqdm(range(steps), desc="render", disable=not progress):
+            if step % every == 0:
+                writer.append_data(_frame(task, renderer, ref_data, camera, option, perturb, ghost_offset))
+            obs = task.step(ppo.act_deterministic(obs))[0]
     renderer.close()
     return out
+
+
+def _frame(task, renderer, ref_data, camera, option, perturb, ghost_offset: float) -> np.ndarray:
+    model = task.body.model
+    sim_data = task.sim.batch.get_data(0)
+    ref_data.qpos[:] = task.ref.at(task.start + task.t).qpos[0].numpy()
+    if task.free_root:
+        ref_data.qpos[1] += ghost_offset
+        camera.lookat[:] = sim_data.qpos[:3] + np.array([0.0, ghost_offset / 2, -0.2])
+    mujoco.mj_kinematics(model, ref_data)
+    renderer.update_scene(sim_data, camera=camera)
+    scene = renderer.scene
+    # Software GL: shadows and reflections would triple the time per frame.
+    scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+    scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+    first = scene.ngeom
+    mujoco.mjv_addGeoms(model, ref_data, option, perturb, mujoco.mjtCatBit.mjCAT_DYNAMIC, scene)
+    for i in range(first, scene.ngeom):
+        scene.geoms[i].rgba[:] = (0.35, 0.6, 1.0, 0.45)
+    return renderer.render()

@@ -292,8 +292,9 @@ class IKVariant:
 IK_VARIANTS = (IKVariant(toe_points=1, floor_when_pinned=False), IKVariant(toe_points=2, floor_when_pinned=True))
 
 
-def _solve_ik(model: mujoco.MjModel, sites: dict, targets: np.ndarray, stance: np.ndarray,
-              variant: IKVariant) -> np.ndarray:
+def _solve_ik(
+    model: mujoco.MjModel, sites: dict, targets: np.ndarray, stance: np.ndarray, variant: IKVariant
+) -> np.ndarray:
     """Track the data pose while stance heel/toe points stay fixed on the floor and no foot goes
     through it, frame by frame, each frame warm-started from the last."""
     feet = [collision_geoms(model, prefixes) for prefixes in FOOT_BODIES.values()]
