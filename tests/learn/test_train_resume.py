@@ -106,3 +106,11 @@ def test_killed_run_resumes_from_last_checkpoint(tmp_path):
     steps = _steps(run)
     assert steps == sorted(set(steps)) and steps[-1] == done + 128
     assert steps == [64 * k for k in range(1, len(steps) + 1)]
+
+
+def test_resume_drops_a_torn_metrics_row(tmp_path):
+    run = train(_tiny(tmp_path, "t", total=256))
+    with (run / "metrics.csv").open("a") as f:
+        f.write("320,5,0.1")  # what a kill in the middle of a write leaves
+    resume(run, total_steps=320)
+    assert _steps(run) == [64 * k for k in range(1, 6)]

@@ -33,7 +33,8 @@ def evaluate(
     for _ in tqdm(range(episode_steps), desc="eval", disable=not progress):
         obs, _, terminated, truncated, info = task.step(ppo.act_deterministic(obs))
         for key, value in info["metrics"].items():
-            sums[key] = sums.get(key, torch.zeros(num_envs)) + torch.where(alive, value, torch.zeros_like(value))
+            value = torch.where(alive, torch.nan_to_num(value), torch.zeros_like(value))
+            sums[key] = sums.get(key, torch.zeros(num_envs)) + value
         length += alive.float()
         alive &= ~(terminated | truncated)
         if not alive.any():

@@ -74,17 +74,21 @@ def _write_config(run_dir: Path, cfg: TrainConfig) -> None:
 
 
 def _trim_metrics(path: Path, max_step: int) -> None:
+    """Keep the rows up to the checkpoint being resumed (a kill can also leave a torn last row),
+    rewriting the file atomically."""
     if not path.is_file():
         return
     with path.open() as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        return
+        reader = csv.DictReader(f)
+        fields = reader.fieldnames or []
+        rows = [r for r in reader if None not in r.values() and r.get("step", "").isdigit()]
     kept = [r for r in rows if int(r["step"]) <= max_step]
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()
         writer.writerows(kept)
+    os.replace(tmp, path)
 
 
 class Trainer:
@@ -144,8 +148,8 @@ class Trainer:
             stats["lengths"] += info["episode_length"].tolist()
             stats["success"] += info["episode_success"].float().tolist()
             stats["unstable"] += info["unstable"]
-            stats["joint_error_deg"] += info["metrics"]["joint_error_deg"].mean().item()
-            stats["site_error_cm"] += info["metrics"]["site_error_cm"].mean().item()
+            stats["joint_error_deg"] += info["metrics"]["joint_error_deg"].nanmean().item()
+            stats["site_error_cm"] += info["metrics"]["site_error_cm"].nanmean().item()
             for k, v in info["terms"].items():
                 stats[f"reward_{k}"] = stats.get(f"reward_{k}", 0.0) + v.item()
         if self.cfg.ppo.normalize_obs:

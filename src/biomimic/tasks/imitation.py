@@ -93,7 +93,6 @@ class ImitationTask:
         self.prev_action = torch.zeros(n, self.act_dim, device=self.device)
         self.prev_rel = torch.zeros(n, len(self.body.mimic_site_ids), 3, device=self.device)
         self.episode_return = torch.zeros(n, device=self.device)
-        self.obs_dim = 0
         self.obs_dim = self.reset().shape[1]
 
     # --- frames ---------------------------------------------------------------------------
