@@ -24,7 +24,8 @@ from biomimic.tasks.imitation import ImitationConfig, make_task
 
 @dataclass
 class BenchConfig:
-    bodies: tuple[str, ...] = ("legs22", "myolegs", "myofullbody")
+    bodies: tuple[str, ...] = ("legs22", "myolegs", "myofullbody", "bimanual")
+    """Bodies without a bundled motion (bimanual) get the raw MuJoCo figure only."""
     batch_sizes: tuple[int, ...] = (16, 64, 128)
     seconds: float = 12.0
     """Measuring time per figure, split over `rounds` alternating rounds."""
