@@ -27,6 +27,67 @@ class Floor:
     size: float = 50.0
 
 
+@dataclass(frozen=True)
+class RoughTerrain(Floor):
+    """Level ground with a seeded height field along the walking direction (+x).
+
+    Heights are smooth random bumps between 0 and `max_height`, zero over the first `flat_start`
+    metres so that episodes start on level ground. The height field uses the same friction and
+    contact settings as the floor, so feet meet both alike.
+    """
+
+    max_height: float = 0.06
+    length: float = 40.0
+    width: float = 4.0
+    resolution: float = 0.05  # metres per height sample
+    bump_size: float = 0.4  # metres between random control points
+    flat_start: float = 2.0
+    seed: int = 0
+
+    def heights(self) -> np.ndarray:
+        """(nrow along y, ncol along x) heights in [0, 1], to be scaled by `max_height`."""
+        rng = np.random.default_rng(self.seed)
+        ncol, nrow = int(self.length / self.resolution) + 1, int(self.width / self.resolution) + 1
+        coarse = rng.random((int(self.width / self.bump_size) + 2, int(self.length / self.bump_size) + 2))
+        # Bilinear upsampling of the control points gives bumps without steps.
+        ys = np.linspace(0, coarse.shape[0] - 1, nrow)
+        xs = np.linspace(0, coarse.shape[1] - 1, ncol)
+        y0, x0 = np.minimum(ys.astype(int), coarse.shape[0] - 2), np.minimum(xs.astype(int), coarse.shape[1] - 2)
+        wy, wx = (ys - y0)[:, None], (xs - x0)[None, :]
+        grid = (
+            (1 - wy) * (1 - wx) * coarse[y0][:, x0]
+            + (1 - wy) * wx * coarse[y0][:, x0 + 1]
+            + wy * (1 - wx) * coarse[y0 + 1][:, x0]
+            + wy * wx * coarse[y0 + 1][:, x0 + 1]
+        )
+        x = np.linspace(0.0, self.length, ncol)
+        ramp = np.clip((x - self.flat_start) / 0.5, 0.0, 1.0)  # rise over half a metre after the flat start
+        grid = (grid - grid.min()) * ramp[None, :]
+        return grid / max(grid.max(), 1e-9)
+
+
+def _add_terrain(spec: mujoco.MjSpec, terrain: RoughTerrain) -> None:
+    heights = terrain.heights()
+    spec.add_hfield(
+        name="terrain",
+        size=[terrain.length / 2, terrain.width / 2, terrain.max_height, 0.05],
+        nrow=heights.shape[0],
+        ncol=heights.shape[1],
+        userdata=heights.ravel().tolist(),
+    )
+    spec.worldbody.add_geom(
+        name="terrain",
+        type=mujoco.mjtGeom.mjGEOM_HFIELD,
+        hfieldname="terrain",
+        pos=[terrain.length / 2, 0.0, 0.0],
+        material="grid",
+        friction=list(terrain.friction),
+        contype=1,
+        conaffinity=1,
+        condim=3,
+    )
+
+
 def _add_environment(spec: mujoco.MjSpec, floor: Floor) -> None:
     spec.add_texture(
         name="grid",
@@ -48,6 +109,8 @@ def _add_environment(spec: mujoco.MjSpec, floor: Floor) -> None:
         conaffinity=1,
         condim=3,
     )
+    if isinstance(floor, RoughTerrain):
+        _add_terrain(spec, floor)
     spec.worldbody.add_light(
         name="sun",
         pos=[0, 0, 4],

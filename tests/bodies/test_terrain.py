@@ -1,0 +1,38 @@
+import mujoco
+import numpy as np
+
+from biomimic.bodies import RoughTerrain, load_body
+from biomimic.motion.library import load_motion
+
+
+def test_heights_are_seeded_bounded_and_flat_at_the_start():
+    t = RoughTerrain(seed=3)
+    h = t.heights()
+    assert h.min() >= 0.0 and h.max() == 1.0
+    np.testing.assert_array_equal(h, RoughTerrain(seed=3).heights())
+    assert not np.array_equal(h, RoughTerrain(seed=4).heights())
+    x = np.linspace(0, t.length, h.shape[1])
+    assert np.all(h[:, x <= t.flat_start] == 0.0)
+    assert np.abs(np.diff(h, axis=1)).max() * t.max_height < 0.01  # bumps, not steps (per 5 cm)
+
+
+def test_feet_collide_with_the_height_field():
+    terrain = RoughTerrain(flat_start=0.0, max_height=0.06, seed=1)
+    body = load_body("legs22", terrain)
+    m = body.model
+    hfield = m.geom("terrain").id
+    assert m.hfield_size[0][2] == 0.06
+    d = mujoco.MjData(m)
+    walk = load_motion("walk", "legs22")
+    d.qpos[:] = walk.qpos[0]
+    d.qpos[0] = 5.0  # over the bumps
+    d.qpos[2] += 0.1
+    for _ in range(300):
+        mujoco.mj_step(m, d)
+    feet = {m.body(n).id for n in ("calcn_r", "calcn_l", "toes_r", "toes_l")}
+    touching = [
+        c
+        for c in d.contact[: d.ncon]
+        if hfield in (c.geom1, c.geom2) and {m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]} & feet
+    ]
+    assert touching
