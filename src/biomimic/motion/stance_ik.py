@@ -1,0 +1,206 @@
+"""Inverse kinematics that makes a walking pose sequence consistent with a body on a floor.
+
+Stance heel and toe markers are pinned where they touch down (heel, then flat foot, then
+forefoot rocker), swinging feet are kept above the floor, the data pose is tracked as closely
+as that allows, and coupled joints stay exactly on their constraints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from biomimic.bodies import build_spec
+from biomimic.bodies.registry import independent_joints
+from biomimic.motion.kinematics import apply_joint_equalities, collision_geoms, sole_samples
+from biomimic.motion.quality import FOOT_BODIES, sole_markers
+
+
+def ik_model(body) -> tuple[mujoco.MjModel, dict[str, tuple[str, ...]]]:
+    """The body's scene with heel and toe marker sites on each sole, for the contact tasks."""
+    spec = build_spec(body.name)
+    sites = {}
+    for side, markers in sole_markers(body.model, body.info.forward_axis).items():
+        names = []
+        for label, (b, local) in zip(("heel", "toe", "toe2"), markers, strict=True):
+            name = f"ik_{label}_{side[0]}"
+            spec.body(body.model.body(b).name).add_site(name=name, pos=local.tolist(), size=[0.005, 0, 0])
+            names.append(name)
+        sites[side[0]] = tuple(names)
+    return spec.compile(), sites
+
+
+# Rocker phases as fractions of stance: the heel carries from heel strike to heel rise, the toe
+# from foot flat to toe off (Perry's heel, ankle and forefoot rockers).
+HEEL_CONTACT = (0.0, 0.6)
+TOE_CONTACT = (0.12, 1.0)
+
+
+def _coupling_matrix(model: mujoco.MjModel, qpos: np.ndarray, free: list[int]) -> np.ndarray:
+    """d(qvel)/d(free dofs): coupled joints move with their driver (derivative of the polynomial)."""
+    C = np.zeros((model.nv, len(free)))
+    column = {dof: i for i, dof in enumerate(free)}
+    for dof, i in column.items():
+        C[dof, i] = 1.0
+    for e in range(model.neq):
+        if model.eq_type[e] != mujoco.mjtEq.mjEQ_JOINT or model.eq_obj2id[e] < 0:
+            continue
+        y, x = model.eq_obj1id[e], model.eq_obj2id[e]
+        dx = qpos[model.jnt_qposadr[x]] - model.qpos0[model.jnt_qposadr[x]]
+        a = model.eq_data[e, :5]
+        slope = a[1] + 2 * a[2] * dx + 3 * a[3] * dx**2 + 4 * a[4] * dx**3
+        C[model.jnt_dofadr[y], column[model.jnt_dofadr[x]]] = slope
+    return C
+
+
+class StanceIK:
+    """Gauss-Newton IK over the body's independent coordinates, couplings kept exact.
+
+    Written here rather than with mink because walking needs two things mink's limits do not
+    give: feet that are pushed back out of the floor (its collision limit only stops deeper
+    penetration) and coupled knee joints that stay exactly on their constraint.
+    """
+
+    def __init__(self, model: mujoco.MjModel, sites: dict, feet: list[np.ndarray], floor_when_pinned: bool):
+        self.model, self.data = model, mujoco.MjData(model)
+        self.free = [
+            d
+            for j in independent_joints(model)
+            for d in range(model.jnt_dofadr[j], model.jnt_dofadr[j] + (6 if model.jnt_type[j] == 0 else 1))
+        ]
+        self.hinge_q = np.array([model.jnt_qposadr[j] for j in independent_joints(model) if model.jnt_type[j] != 0])
+        self.hinge_col = np.array(
+            [self.free.index(model.jnt_dofadr[j]) for j in independent_joints(model) if model.jnt_type[j] != 0]
+        )
+        self.sites = sites
+        self.feet = feet
+        self.floor_when_pinned = floor_when_pinned
+        self.jacp = np.zeros((3, model.nv))
+
+    def _point_jacobian(self, point: np.ndarray, body: int) -> np.ndarray:
+        mujoco.mj_jac(self.model, self.data, self.jacp, None, point, body)
+        return self.jacp.copy()
+
+    def solve(
+        self,
+        q: np.ndarray,
+        target: np.ndarray,
+        anchors: dict[str, np.ndarray],
+        iterations: int = 6,
+        w_posture: float = 1.0,
+        w_root: float = 10.0,
+        w_contact: float = 1e5,
+        w_floor: float = 1e4,
+        clearance: float = 0.004,
+    ) -> np.ndarray:
+        m, d = self.model, self.data
+        q = q.copy()
+        lifted: set[int] = set()  # floor rows stay on once used: switching them off makes GN chatter
+        for _ in range(iterations):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            C = _coupling_matrix(m, q, self.free)
+            rows, res = [], []
+            # Posture of the anatomical joints.
+            J = np.zeros((len(self.hinge_q), len(self.free)))
+            J[np.arange(len(self.hinge_q)), self.hinge_col] = 1.0
+            rows.append(np.sqrt(w_posture) * J)
+            res.append(np.sqrt(w_posture) * (q[self.hinge_q] - target[self.hinge_q]))
+            # Root orientation (local-frame error) and lateral position.
+            err = np.zeros(3)
+            mujoco.mju_subQuat(err, q[3:7], target[3:7])
+            J = np.zeros((4, len(self.free)))
+            J[:3, 3:6] = np.eye(3)
+            J[3, 1] = 1.0
+            rows.append(np.sqrt(w_root) * J)
+            res.append(np.sqrt(w_root) * np.append(err, q[1] - target[1]))
+            # Stance contact points pinned to their anchors.
+            for name, anchor in anchors.items():
+                sid = m.site(name).id
+                Jp = self._point_jacobian(d.site_xpos[sid], m.site_bodyid[sid]) @ C
+                rows.append(np.sqrt(w_contact) * Jp)
+                res.append(np.sqrt(w_contact) * (d.site_xpos[sid] - anchor))
+            # No foot goes through the floor: a penalty that starts `clearance` above it for a
+            # swinging foot (so Gauss-Newton settles above zero instead of chattering across it)
+            # and at the floor itself for a foot in contact (its pinned markers lie on it).
+            for side, geoms in zip(("r", "l"), self.feet, strict=True):
+                pinned = any(name in anchors for name in self.sites[side])
+                if pinned and not self.floor_when_pinned:
+                    continue
+                level = 0.0 if pinned else clearance
+                for g in geoms:
+                    pts = sole_samples(m, d, g)
+                    low = pts[int(np.argmin(pts[:, 2]))]
+                    if low[2] < level or g in lifted:
+                        lifted.add(g)
+                        Jz = (self._point_jacobian(low, int(m.geom_bodyid[g])) @ C)[2:3]
+                        rows.append(np.sqrt(w_floor) * Jz)
+                        res.append(np.sqrt(w_floor) * (low[2:3] - level))
+            A, r = np.vstack(rows), np.concatenate(res)
+            step = -np.linalg.solve(A.T @ A + 1e-4 * np.eye(A.shape[1]), A.T @ r)
+            mujoco.mj_integratePos(m, q, C @ step, 1.0)
+            for j in range(m.njnt):
+                if m.jnt_limited[j] and m.jnt_type[j] in (2, 3):
+                    a = m.jnt_qposadr[j]
+                    q[a] = np.clip(q[a], *m.jnt_range[j])
+            apply_joint_equalities(m, q)
+        return q
+
+
+def _stance_fraction(stance: np.ndarray) -> np.ndarray:
+    n = stance.shape[0]
+    frac = np.zeros(stance.shape)
+    for f in range(stance.shape[1]):
+        starts = np.flatnonzero(stance[:, f] & ~np.roll(stance[:, f], 1))
+        stops = np.flatnonzero(stance[:, f] & ~np.roll(stance[:, f], -1))
+        for a in starts:
+            later = stops[stops >= a]
+            b = later[0] if len(later) else n - 1
+            frac[a : b + 1, f] = np.linspace(0.0, 1.0, b - a + 1)
+    return frac
+
+
+@dataclass(frozen=True)
+class IKVariant:
+    """How stance is pinned. Mesh feet (legs22) do best on one toe point with the floor term off
+    for the pinned foot; ellipsoid soles (myolegs) need two toe points, or a foot on its toes
+    turns about that one point, and the floor term, or their curved sole sinks in."""
+
+    toe_points: int
+    floor_when_pinned: bool
+
+
+IK_VARIANTS = (IKVariant(toe_points=1, floor_when_pinned=False), IKVariant(toe_points=2, floor_when_pinned=True))
+
+
+def solve_stance_ik(
+    model: mujoco.MjModel, sites: dict, targets: np.ndarray, stance: np.ndarray, variant: IKVariant
+) -> np.ndarray:
+    """Track the data pose while stance heel/toe points stay fixed on the floor and no foot goes
+    through it, frame by frame, each frame warm-started from the last."""
+    feet = [collision_geoms(model, prefixes) for prefixes in FOOT_BODIES.values()]
+    sites = {side: names[: 1 + variant.toe_points] for side, names in sites.items()}
+    ik = StanceIK(model, sites, feet, variant.floor_when_pinned)
+    frac = _stance_fraction(stance)
+    anchors: dict[str, np.ndarray] = {}
+    data = mujoco.MjData(model)
+    q = targets[0].copy()
+    out = np.empty_like(targets)
+    for t in range(targets.shape[0]):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        for f, side in enumerate(("r", "l")):
+            windows = (HEEL_CONTACT, TOE_CONTACT, TOE_CONTACT)[: len(sites[side])]
+            for name, (lo, hi) in zip(sites[side], windows, strict=True):
+                low = data.site(name).xpos[2] < 0.01
+                if stance[t, f] and frac[t, f] <= hi and (frac[t, f] >= lo or low):
+                    if name not in anchors:
+                        anchors[name] = np.append(data.site(name).xpos[:2], 0.0)
+                else:
+                    anchors.pop(name, None)
+        q = ik.solve(q, targets[t], anchors)
+        out[t] = q
+    return out
