@@ -178,8 +178,10 @@ def build_spec(name: str, floor: Floor | None = None) -> mujoco.MjSpec:
 @functools.lru_cache(maxsize=8)
 def load_body(name: str, floor: Floor | None = None) -> Body:
     """Build and compile a body in its scene (cached: compiling the full body takes a second)."""
-    info = body_info(name)
+    return Body(info=body_info(name), model=compile_spec(build_spec(name, floor)))
+
+
+def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the packaged models' empty attach prefixes, see biomimic.logs
-        model = build_spec(name, floor).compile()
-    return Body(info=info, model=model)
+        return spec.compile()

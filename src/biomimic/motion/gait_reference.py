@@ -21,7 +21,7 @@ import numpy as np
 from biomimic.bodies import load_body
 from biomimic.motion.kinematics import apply_joint_equalities, site_positions
 from biomimic.motion.motion import Motion
-from biomimic.motion.quality import contact_quality, track_feet
+from biomimic.motion.quality import contact_quality, foot_heights
 from biomimic.motion.stance_ik import IK_VARIANTS, ik_model, solve_stance_ik
 
 SOURCE = {
@@ -157,8 +157,7 @@ def build_walk(
     # Four cycles of data poses: the IK settles into a periodic gait within two, the third is kept.
     phase = np.arange(4 * frames_per_cycle + 1) / frames_per_cycle
     targets = _cycle_poses(model, body, table, phase, harmonics)
-    track, _, _, _ = track_feet(model, targets[:1])
-    targets[:, 2] = -track.height.min()
+    targets[:, 2] = -foot_heights(model, targets[:1]).min()  # start standing on the floor
     model_with_markers, sites = ik_model(body)
     stance_ik = stance_labels(table, phase, harmonics)
     kept = slice(2 * frames_per_cycle, 3 * frames_per_cycle)

@@ -12,45 +12,20 @@ from biomimic.motion.kinematics import collision_geoms, lowest_local_point
 FOOT_BODIES = {"right": ("calcn_r", "toes_r", "talus_r"), "left": ("calcn_l", "toes_l", "talus_l")}
 
 
-@dataclass
-class FootTrack:
-    """Per frame and foot: the lowest point's height and the geom/local point that holds it."""
-
-    height: np.ndarray  # (T, feet)
-    point: np.ndarray  # (T, feet, 3) world position of the lowest point
-    geom: np.ndarray  # (T, feet) geom index of the lowest point
-    local: np.ndarray  # (T, feet, 3) that point in its geom's frame
-
-
-def track_feet(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[FootTrack, list[np.ndarray], np.ndarray, np.ndarray]:
-    """Lowest foot points per frame; also returns foot geoms and their world poses per frame."""
+def foot_heights(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+    """(T, 2: right, left) height of each foot's lowest point above z = 0, per pose."""
     feet = [collision_geoms(model, prefixes) for prefixes in FOOT_BODIES.values()]
-    all_geoms = np.concatenate(feet)
     data = mujoco.MjData(model)
-    T = qpos.shape[0]
-    xpos = np.empty((T, len(all_geoms), 3))
-    xmat = np.empty((T, len(all_geoms), 3, 3))
-    track = FootTrack(
-        height=np.empty((T, 2)),
-        point=np.empty((T, 2, 3)),
-        geom=np.empty((T, 2), dtype=np.int64),
-        local=np.empty((T, 2, 3)),
-    )
-    for t in range(T):
+    heights = np.empty((qpos.shape[0], 2))
+    for t in range(qpos.shape[0]):
         data.qpos[:] = qpos[t]
         mujoco.mj_kinematics(model, data)
-        xpos[t] = data.geom_xpos[all_geoms]
-        xmat[t] = data.geom_xmat[all_geoms].reshape(-1, 3, 3)
         for f, geoms in enumerate(feet):
-            best = None
-            for g in geoms:
-                local = lowest_local_point(model, data, g)
-                world = data.geom_xpos[g] + data.geom_xmat[g].reshape(3, 3) @ local
-                if best is None or world[2] < best[2][2]:
-                    best = (g, local, world)
-            track.geom[t, f], track.local[t, f], track.point[t, f] = best[0], best[1], best[2]
-            track.height[t, f] = best[2][2]
-    return track, feet, xpos, xmat
+            heights[t, f] = min(
+                (data.geom_xpos[g] + data.geom_xmat[g].reshape(3, 3) @ lowest_local_point(model, data, g))[2]
+                for g in geoms
+            )
+    return heights
 
 
 def sole_markers(model: mujoco.MjModel, forward_axis: np.ndarray) -> dict[str, list[tuple[int, np.ndarray]]]:
@@ -109,9 +84,9 @@ def contact_quality(
     toe marker is in stance and within `contact_height` of the floor, how far it moves from where
     it touched down.
     """
-    track, _, _, _ = track_feet(model, qpos)
+    height = foot_heights(model, qpos)
     if stance is None:
-        stance = track.height < contact_height
+        stance = height < contact_height
     markers = sole_markers(model, forward_axis)
     data = mujoco.MjData(model)
     count = len(markers["right"])
@@ -134,8 +109,8 @@ def contact_quality(
                 else:
                     touch = None
     return ContactQuality(
-        max_penetration_m=float(max(0.0, -track.height.min())),
-        max_support_float_m=float(max(0.0, track.height.min(axis=1).max())),
-        max_stance_float_m=float(max(0.0, np.where(stance, track.height, 0.0).max())),
+        max_penetration_m=float(max(0.0, -height.min())),
+        max_support_float_m=float(max(0.0, height.min(axis=1).max())),
+        max_stance_float_m=float(max(0.0, np.where(stance, height, 0.0).max())),
         max_stance_slide_m=slide_max,
     )

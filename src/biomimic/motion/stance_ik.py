@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from biomimic.bodies import build_spec
+from biomimic.bodies import build_spec, compile_spec
 from biomimic.bodies.registry import independent_joints
 from biomimic.motion.kinematics import apply_joint_equalities, collision_geoms, sole_samples
 from biomimic.motion.quality import FOOT_BODIES, sole_markers
@@ -29,7 +29,7 @@ def ik_model(body) -> tuple[mujoco.MjModel, dict[str, tuple[str, ...]]]:
             spec.body(body.model.body(b).name).add_site(name=name, pos=local.tolist(), size=[0.005, 0, 0])
             names.append(name)
         sites[side[0]] = tuple(names)
-    return spec.compile(), sites
+    return compile_spec(spec), sites
 
 
 # Rocker phases as fractions of stance: the heel carries from heel strike to heel rise, the toe
