@@ -164,7 +164,7 @@ class MotionInfo:
             "duration_s": round(motion.duration, 3),
             "cyclic": motion.cyclic,
         }
-        if body.info.free_root:
+        if body.free_root:
             summary["contact_quality"] = contact_quality(body.model, motion.qpos, body.info.forward_axis).as_dict()
         summary["metadata"] = motion.metadata
         print(json.dumps(summary, indent=2))

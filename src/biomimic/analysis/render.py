@@ -35,7 +35,7 @@ def render(
         raise BioMimicError(
             f"offscreen rendering failed ({err}); set MUJOCO_GL=egl (or osmesa) before mujoco is first imported"
         ) from err
-    ref_data = mujoco.MjData(model)
+    sim_data, ref_data = mujoco.MjData(model), mujoco.MjData(model)
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
     camera.distance, camera.azimuth, camera.elevation = 4.5, 60.0, -15.0
@@ -49,15 +49,21 @@ def render(
     ) as writer:
         for step in tqdm(range(steps), desc="render", disable=not progress):
             if step % every == 0:
-                writer.append_data(_frame(task, renderer, ref_data, camera, option, perturb, ghost_offset))
+                writer.append_data(_frame(task, renderer, sim_data, ref_data, camera, option, perturb, ghost_offset))
             obs = task.step(ppo.act_deterministic(obs))[0]
     renderer.close()
     return out
 
 
-def _frame(task, renderer, ref_data, camera, option, perturb, ghost_offset: float) -> np.ndarray:
+def _frame(task, renderer, sim_data, ref_data, camera, option, perturb, ghost_offset: float) -> np.ndarray:
+    """One image: the simulated body, drawn from the simulator's batched state (any backend),
+    and the reference beside it as a ghost."""
     model = task.body.model
-    sim_data = task.sim.batch.get_data(0)
+    state = task.sim.state()
+    sim_data.qpos[:] = state.qpos[0].double().numpy()
+    if model.na:
+        sim_data.act[:] = state.act[0].double().numpy()  # muscles are coloured by activation
+    mujoco.mj_forward(model, sim_data)
     ref_data.qpos[:] = task.ref.at(task.start + task.t).qpos[0].numpy()
     if task.free_root:
         ref_data.qpos[1] += ghost_offset

@@ -28,8 +28,6 @@ class BodyInfo:
     # (new site name, body it is attached to): added at the body origin, i.e. the joint centre.
     mimic_sites: tuple[tuple[str, str], ...]
     foot_sensors: tuple[str, ...] = ()
-    free_root: bool = True
-    root_body: str = "pelvis"
     # Direction the body faces in its own frame at qpos0.
     forward_axis: tuple[float, float, float] = (0.0, -1.0, 0.0)
     joint_groups: dict[str, tuple[str, ...]] = field(default_factory=dict)
@@ -159,8 +157,6 @@ BODIES: dict[str, BodyInfo] = {
             source="musclemimic-models bimanual",
             build=_musclemimic("bimanual"),
             mimic_sites=_ARM_SITES,
-            free_root=False,
-            root_body="thorax",
         ),
     )
 }
@@ -190,6 +186,10 @@ def independent_joints(model: mujoco.MjModel) -> list[int]:
 def degrees_of_freedom(model: mujoco.MjModel) -> int:
     dofs_per_type = {0: 6, 1: 3, 2: 1, 3: 1}
     return sum(dofs_per_type[int(model.jnt_type[j])] for j in independent_joints(model))
+
+
+def has_free_root(model: mujoco.MjModel) -> bool:
+    return model.njnt > 0 and model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
 
 
 def muscle_ids(model: mujoco.MjModel) -> np.ndarray:

@@ -14,6 +14,7 @@ from biomimic.bodies.registry import (
     add_mimic_sites,
     body_info,
     degrees_of_freedom,
+    has_free_root,
     independent_joints,
     muscle_ids,
 )
@@ -136,7 +137,7 @@ class Body:
         self.name = self.info.name
         self.muscles = muscle_ids(m)
         self.mimic_site_ids = np.array([m.site(n).id for n, _ in self.info.mimic_sites], dtype=np.int64)
-        self.root_body_id = m.body(self.info.root_body).id
+        self.free_root = has_free_root(m)
         self.foot_sensor_adr = np.array([m.sensor_adr[m.sensor(n).id] for n in self.info.foot_sensors], dtype=np.int64)
         self.joints = independent_joints(m)
         self.dof = degrees_of_freedom(m)

@@ -147,7 +147,7 @@ def build_walk(
     """
     body = load_body(body_name)
     model = body.model
-    if not body.info.free_root:
+    if not body.free_root:
         raise ValueError(f"body {body_name!r} has no free root; walking needs one")
     table = load_gait_table()
     source_rate = estimate_sample_rate(table)

@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-import mujoco
 import numpy as np
 import torch
 
@@ -71,7 +70,7 @@ class ImitationTask:
         self.num_envs = self.sim.num_envs
         self.device = self.sim.device
         self.dt = self.sim.control_dt
-        self.free_root = model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+        self.free_root = self.body.free_root
         self.forward_axis = torch.as_tensor(self.body.info.forward_axis, dtype=torch.float32, device=self.device)
         self.ref = ReferenceTrajectory(
             load_motion(cfg.motion, cfg.body),

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 import torch
 
+from biomimic.bodies.registry import has_free_root
 from biomimic.motion.kinematics import site_poses
 from biomimic.motion.motion import Motion
 
@@ -50,7 +51,7 @@ class ReferenceTrajectory:
         as_t = lambda a: torch.as_tensor(a, dtype=torch.float32, device=device)  # noqa: E731
         self.num_frames = m.num_frames
         self.cyclic = m.cyclic
-        self.free_root = model.njnt > 0 and model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+        self.free_root = has_free_root(model)
         self.qpos, self.qvel = as_t(m.qpos), as_t(m.qvel)
         self.site_pos, self.site_mat = as_t(pos), as_t(mat)
         self.rel_site_pos = relative(self.qpos, self.site_pos)
@@ -61,7 +62,6 @@ class ReferenceTrajectory:
         self.rel_site_vel = (self.rel_site_pos - prev) / control_dt
         self.root_pos = self.site_pos[:, 0] if self.free_root else torch.zeros(self.num_frames, 3, device=device)
         self.loop_offset = as_t(m.loop_offset if m.cyclic else np.zeros(3))
-        self.motion = m
         # One packed row per frame, so that a lookup is a single gather (this runs every step).
         fields = {
             "qpos": self.qpos,
