@@ -6,13 +6,15 @@ import json
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
 from biomimic.benchmark import BenchConfig
 from biomimic.errors import BioMimicError
 from biomimic.learn.train import TrainConfig
+from biomimic.motion.ablation import AblationConfig
+from biomimic.motion.dataset import DatasetConfig
 
 
 @dataclass
@@ -189,6 +191,62 @@ class BuildWalk:
         print(f"written: {path}")
 
 
+@dataclass
+class Retarget:
+    """Retarget a motion-capture file or folder tree (AMASS/SMPL-X .npz, BVH, C3D, OpenSim .mot/.sto,
+    CSV) onto a body: Motions, a quality summary, a resumable cache and a motion library."""
+
+    src: tyro.conf.Positional[Path]
+    out: Path = Path("motions")
+    config: Annotated[DatasetConfig, tyro.conf.arg(name="")] = field(default_factory=DatasetConfig)
+
+    def execute(self) -> None:
+        from biomimic.motion.dataset import format_summary, retarget_dataset
+
+        rows = retarget_dataset(self.src, self.out, self.config)
+        print(format_summary(rows))
+        errors = sum(r["status"] == "error" for r in rows)
+        flagged = sum(bool(r["flagged"]) and r["status"] != "error" for r in rows)
+        print(f"{len(rows)} clips: {len(rows) - errors} converted ({flagged} flagged), {errors} failed")
+        print(f"written: {self.out / 'summary.csv'}, {self.out / 'library.json'}")
+
+
+@dataclass
+class MakeClips:
+    """Write generated clips (variations of a body's bundled walk, or random joint motions) as C3D
+    markers at its mimic sites: data with a known answer for `retarget` and benchmarks."""
+
+    out: tyro.conf.Positional[Path]
+    body: str = "legs22"
+    kind: Literal["walk", "random"] = "walk"
+    """'walk': the bundled walk at other phases, tempos and headings; 'random': smooth random
+    joint motions (feet slide, so the quality report flags them)."""
+    count: int = 20
+    seconds: float = 1.0
+    fps: float = 100.0
+    seed: int = 0
+
+    def execute(self) -> None:
+        from biomimic.motion.synthetic import write_clips
+
+        paths = write_clips(self.out, self.body, self.count, self.seconds, self.fps, self.seed, self.kind)
+        print(f"written: {len(paths)} clips under {self.out}")
+
+
+@dataclass
+class RetargetAblation:
+    """The retargeting ablation: IK with joint limits and equality constraints vs without, on the
+    same clips; reports joint-limit violations, tendon jump rate and site RMSE."""
+
+    config: Annotated[AblationConfig, tyro.conf.arg(name="")] = field(default_factory=AblationConfig)
+
+    def execute(self) -> None:
+        from biomimic.motion.ablation import format_ablation, run_ablation
+
+        result = run_ablation(self.config)
+        print(format_ablation(result))
+
+
 COMMANDS = {
     "train": Train,
     "eval": Eval,
@@ -198,6 +256,9 @@ COMMANDS = {
     "bench": Bench,
     "motion-info": MotionInfo,
     "build-walk": BuildWalk,
+    "retarget": Retarget,
+    "make-clips": MakeClips,
+    "retarget-ablation": RetargetAblation,
 }
 
 

@@ -5,26 +5,53 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+# Hinge and slide joints: one qpos value each. (Compare as int: a numpy int32 is not `in` a tuple of enums.)
+SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_SLIDE), int(mujoco.mjtJoint.mjJNT_HINGE))
 
-def apply_joint_equalities(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
-    """Set every joint driven by a joint-equality constraint from its driver, in place.
+
+class JointCouplings:
+    """Every joint driven by an active joint-equality constraint, evaluated for a batch of poses.
 
     MuJoCo's joint coupling is `y - y0 = a0 + a1 (x - x0) + ... + a4 (x - x0)^4` with y0, x0
     the joints' qpos0. Knee translations and moving muscle via-points are coupled this way, so a
-    pose that sets only the anatomical angles must complete them to be consistent.
+    pose that sets only the anatomical angles must complete them to be consistent. Built once
+    per model: the retargeter applies it after every IK step.
     """
-    for i in range(model.neq):
-        if model.eq_type[i] != mujoco.mjtEq.mjEQ_JOINT or not model.eq_active0[i]:
-            continue
-        y_adr = model.jnt_qposadr[model.eq_obj1id[i]]
-        coef = model.eq_data[i, :5]
-        if model.eq_obj2id[i] < 0:
-            qpos[..., y_adr] = model.qpos0[y_adr] + coef[0]
-            continue
-        x_adr = model.jnt_qposadr[model.eq_obj2id[i]]
-        dx = qpos[..., x_adr] - model.qpos0[x_adr]
-        qpos[..., y_adr] = model.qpos0[y_adr] + np.polyval(coef[::-1], dx)
-    return qpos
+
+    def __init__(self, model: mujoco.MjModel):
+        eqs = [i for i in range(model.neq) if model.eq_type[i] == mujoco.mjtEq.mjEQ_JOINT and model.eq_active0[i]]
+        self.y_adr = np.array([model.jnt_qposadr[model.eq_obj1id[i]] for i in eqs], dtype=np.int64)
+        driver = [model.eq_obj2id[i] for i in eqs]
+        self.has_driver = np.array([d >= 0 for d in driver], dtype=bool)
+        self.x_adr = np.array([model.jnt_qposadr[d] if d >= 0 else 0 for d in driver], dtype=np.int64)
+        self.coef = np.array([model.eq_data[i, :5] for i in eqs]).reshape(-1, 5)
+        self.y0 = model.qpos0[self.y_adr]
+        self.x0 = model.qpos0[self.x_adr]
+
+    def apply(self, qpos: np.ndarray) -> np.ndarray:
+        """Set the driven joints of `qpos` (..., nq) in place, in constraint order (a driven joint
+        may drive another)."""
+        if not len(self.y_adr):
+            return qpos
+        if qpos.ndim == 1 and len(set(self.y_adr.tolist()) & set(self.x_adr[self.has_driver].tolist())) == 0:
+            dx = np.where(self.has_driver, qpos[self.x_adr] - self.x0, 0.0)
+            poly = self.coef[:, 4]
+            for k in (3, 2, 1, 0):
+                poly = poly * dx + self.coef[:, k]
+            qpos[self.y_adr] = self.y0 + np.where(self.has_driver, poly, self.coef[:, 0])
+            return qpos
+        for e in range(len(self.y_adr)):
+            if not self.has_driver[e]:
+                qpos[..., self.y_adr[e]] = self.y0[e] + self.coef[e, 0]
+                continue
+            dx = qpos[..., self.x_adr[e]] - self.x0[e]
+            qpos[..., self.y_adr[e]] = self.y0[e] + np.polyval(self.coef[e, ::-1], dx)
+        return qpos
+
+
+def apply_joint_equalities(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+    """Set every joint driven by a joint-equality constraint from its driver, in place."""
+    return JointCouplings(model).apply(qpos)
 
 
 def site_poses(model: mujoco.MjModel, qpos: np.ndarray, site_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -104,3 +131,14 @@ def sole_samples(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.nd
         corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size
         return c + corners @ R.T
     raise ValueError(f"geom type {gtype} not supported as a foot contact geom")
+
+
+def finite_difference_qvel(model: mujoco.MjModel, qpos: np.ndarray, fps: float) -> np.ndarray:
+    """(T, nv) velocities of a pose sequence on the configuration manifold: central differences
+    inside, one-sided at the ends."""
+    T = qpos.shape[0]
+    qvel = np.empty((T, model.nv))
+    for t in range(T):
+        a, b = max(t - 1, 0), min(t + 1, T - 1)
+        mujoco.mj_differentiatePos(model, qvel[t], (b - a) / fps, qpos[a], qpos[b])
+    return qvel

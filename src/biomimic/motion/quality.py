@@ -1,4 +1,4 @@
-"""Ground-contact quality of a motion: penetration, floating support and stance-foot sliding."""
+"""Motion quality: ground contact of reference walks, and the per-clip report of a retargeted clip."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
-from biomimic.motion.kinematics import collision_geoms, lowest_local_point
+from biomimic.bodies.registry import independent_joints
+from biomimic.motion.kinematics import SCALAR_JOINTS, collision_geoms, finite_difference_qvel, lowest_local_point
 
 FOOT_BODIES = {"right": ("calcn_r", "toes_r", "talus_r"), "left": ("calcn_l", "toes_l", "talus_l")}
 
@@ -114,3 +115,147 @@ def contact_quality(
         max_stance_float_m=float(max(0.0, np.where(stance, height, 0.0).max())),
         max_stance_slide_m=slide_max,
     )
+
+
+@dataclass
+class QualityThresholds:
+    """Per-clip limits above which a retargeted clip is flagged and left out of training sets.
+    The tendon-jump constants of the source paper are garbled; these are BioMimic's choices."""
+
+    joint_limit_tolerance: float = 0.01
+    """rad (or m) beyond a joint's range that counts as a violation."""
+    max_joint_limit_violation_rate: float = 0.0
+    tendon_ema_alpha: float = 0.1
+    """Smoothing of the running tendon-length baseline."""
+    tendon_jump_ratio: float = 5.0
+    """A frame's relative length change is a jump when it exceeds this many times its running mean ..."""
+    tendon_jump_min_rate: float = 5.0
+    """... and this many tendon lengths per second (so still tendons do not trigger on noise)."""
+    max_tendon_jump_rate: float = 0.01
+    max_site_rmse_m: float = 0.05
+    max_penetration_m: float = 0.02
+    max_floating_m: float = 0.10
+    contact_height_m: float = 0.003
+    """A sole point this close to the floor is in contact (tight: a swinging toe passes within a centimetre)."""
+    max_foot_skate_m_s: float = 0.1
+    max_joint_velocity_rad_s: float = 30.0
+
+
+@dataclass
+class RetargetQuality:
+    frames: int
+    joint_limit_violation_rate: float  # fraction of frames with an independent joint outside its range
+    tendon_jump_rate: float  # fraction of (frame, tendon) pairs flagged as jumps
+    site_rmse_m: float
+    max_penetration_m: float
+    max_floating_m: float  # highest the lower foot is above the floor
+    foot_skate_m_s: float  # mean horizontal speed of a foot in contact (its slower site)
+    max_joint_velocity_rad_s: float
+    flagged: bool = False
+    reasons: tuple[str, ...] = ()
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["reasons"] = list(self.reasons)
+        return d
+
+
+def foot_skate(model: mujoco.MjModel, qpos: np.ndarray, fps: float, forward_axis, contact_height: float) -> float:
+    """Mean horizontal speed (m/s) of the heel and toe sole points while they touch the floor:
+    zero for a planted foot, whatever the rest of the body does."""
+    markers = [m for side in sole_markers(model, forward_axis).values() for m in side]
+    data = mujoco.MjData(model)
+    pts = np.empty((qpos.shape[0], len(markers), 3))
+    for t, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        for k, (b, local) in enumerate(markers):
+            pts[t, k] = data.xpos[b] + data.xmat[b].reshape(3, 3) @ local
+    speed = np.linalg.norm(np.diff(pts[..., :2], axis=0), axis=-1) * fps
+    contact = (pts[1:, :, 2] < contact_height) & (pts[:-1, :, 2] < contact_height)
+    return float(speed[contact].mean()) if contact.any() else 0.0
+
+
+def joint_limit_violation_rate(model: mujoco.MjModel, qpos: np.ndarray, tolerance: float) -> float:
+    """Fraction of frames where an independent limited joint is outside its range (coupled joints
+    follow their couplings, whose declared ranges the models do not keep)."""
+    joints = [j for j in independent_joints(model) if model.jnt_limited[j] and int(model.jnt_type[j]) in SCALAR_JOINTS]
+    if not joints:
+        return 0.0
+    q = qpos[:, model.jnt_qposadr[joints]]
+    lo, hi = model.jnt_range[joints, 0], model.jnt_range[joints, 1]
+    return float(((q < lo - tolerance) | (q > hi + tolerance)).any(axis=1).mean())
+
+
+def tendon_lengths(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+    data = mujoco.MjData(model)
+    out = np.empty((qpos.shape[0], model.ntendon))
+    for t, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        mujoco.mj_tendon(model, data)
+        out[t] = data.ten_length
+    return out
+
+
+def tendon_jump_rate(lengths: np.ndarray, fps: float, th: QualityThresholds) -> float:
+    """Fraction of (frame, tendon) pairs whose relative length change jumps above its exponential
+    moving average: a muscle path snapping across a wrapping surface, or a posture flip."""
+    if lengths.shape[1] == 0 or lengths.shape[0] < 2:
+        return 0.0
+    rel = np.abs(np.diff(lengths, axis=0)) / np.maximum(np.abs(lengths[:-1]), 1e-6)
+    ema = rel[0].copy()
+    jumps = np.zeros_like(rel, dtype=bool)
+    for t in range(rel.shape[0]):
+        jumps[t] = (rel[t] > th.tendon_jump_ratio * ema) & (rel[t] * fps > th.tendon_jump_min_rate)
+        ema = th.tendon_ema_alpha * rel[t] + (1 - th.tendon_ema_alpha) * ema
+    return float(jumps.mean())
+
+
+def retarget_quality(
+    model: mujoco.MjModel,
+    qpos: np.ndarray,
+    fps: float,
+    site_pos: np.ndarray,
+    targets,
+    site_names: list[str],
+    thresholds: QualityThresholds | None = None,
+    has_feet: bool = True,
+    forward_axis=(0.0, -1.0, 0.0),
+) -> RetargetQuality:
+    """The per-clip report: `site_pos` (T, S, 3) are the body's mimic sites, `targets` the
+    MarkerSet (named by mimic site) the IK tracked."""
+    th = thresholds or QualityThresholds()
+    idx = [site_names.index(n) for n in targets.names]
+    rmse = float(np.sqrt(np.mean(np.sum((site_pos[:, idx] - targets.positions) ** 2, axis=-1))))
+    penetration = floating = skate = 0.0
+    if has_feet:
+        heights = foot_heights(model, qpos)
+        penetration = float(max(0.0, -heights.min()))
+        floating = float(max(0.0, heights.min(axis=1).max()))
+        skate = foot_skate(model, qpos, fps, forward_axis, th.contact_height_m)
+    hinges = [j for j in independent_joints(model) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
+    qvel = finite_difference_qvel(model, qpos, fps)
+    q = RetargetQuality(
+        frames=int(qpos.shape[0]),
+        joint_limit_violation_rate=joint_limit_violation_rate(model, qpos, th.joint_limit_tolerance),
+        tendon_jump_rate=tendon_jump_rate(tendon_lengths(model, qpos), fps, th),
+        site_rmse_m=rmse,
+        max_penetration_m=penetration,
+        max_floating_m=floating,
+        foot_skate_m_s=skate,
+        max_joint_velocity_rad_s=float(np.abs(qvel[:, model.jnt_dofadr[hinges]]).max()) if hinges else 0.0,
+    )
+    limits = {
+        "joint_limit_violation_rate": th.max_joint_limit_violation_rate,
+        "tendon_jump_rate": th.max_tendon_jump_rate,
+        "site_rmse_m": th.max_site_rmse_m,
+        "max_penetration_m": th.max_penetration_m,
+        "max_floating_m": th.max_floating_m,
+        "foot_skate_m_s": th.max_foot_skate_m_s,
+        "max_joint_velocity_rad_s": th.max_joint_velocity_rad_s,
+    }
+    q.reasons = tuple(f"{k} {getattr(q, k):.4g} > {v:g}" for k, v in limits.items() if getattr(q, k) > v)
+    q.flagged = bool(q.reasons)
+    return q

@@ -18,11 +18,12 @@ import numpy as np
 import torch
 
 from biomimic.bodies import Body, load_body
-from biomimic.motion.library import load_motion
+from biomimic.motion.library import load_motions
 from biomimic.sim import MujocoCPUSimulator, SimState, Simulator
 from biomimic.tasks.geometry import heading_rotation, quat_to_mat, rotation_angle, to_frame
 from biomimic.tasks.reference import ReferenceFrame, ReferenceTrajectory
 from biomimic.tasks.rewards import RewardScales, RewardWeights, mean_sq, mean_sq_norm, tracking_reward
+from biomimic.tasks.sampling import ClipSampler
 
 
 @dataclass
@@ -30,7 +31,12 @@ class ImitationConfig:
     body: str = "legs22"
     """Registered body name (see `biomimic bodies`)."""
     motion: str = "walk"
-    """Path to a .npz Motion, or 'walk' for the body's bundled level walk."""
+    """A .npz Motion, 'walk' for the body's bundled level walk, or a motion library folder
+    (written by `biomimic retarget`) to train on many clips."""
+    split: str = "train"
+    """Which split list of a motion library to use ('train', 'test' or 'all')."""
+    sampling: str = "adaptive"
+    """How episodes pick a library clip: 'adaptive' (by recent failure rate) or 'uniform'."""
     num_envs: int = 128
     nthread: int = 0
     """MuJoCo threads (0: all cores)."""
@@ -72,8 +78,10 @@ class ImitationTask:
         self.dt = self.sim.control_dt
         self.free_root = self.body.free_root
         self.forward_axis = torch.as_tensor(self.body.info.forward_axis, dtype=torch.float32, device=self.device)
+        motions = load_motions(cfg.motion, cfg.body, cfg.split)
+        self.clip_names = [m.metadata.get("name") or f"clip{i}" for i, m in enumerate(motions)]
         self.ref = ReferenceTrajectory(
-            load_motion(cfg.motion, cfg.body),
+            motions,
             model,
             self.body.mimic_site_ids,
             self.dt,
@@ -86,7 +94,9 @@ class ImitationTask:
         self.future = torch.as_tensor(cfg.future_steps, device=self.device)
         self.act_dim = model.nu
         self.generator = torch.Generator(device="cpu").manual_seed(cfg.seed)
+        self.sampler = ClipSampler(self.ref.num_clips, cfg.sampling, generator=self.generator)
         n = self.num_envs
+        self.clip = torch.zeros(n, dtype=torch.long, device=self.device)
         self.start = torch.zeros(n, dtype=torch.long, device=self.device)
         self.t = torch.zeros(n, dtype=torch.long, device=self.device)
         self.prev_action = torch.zeros(n, self.act_dim, device=self.device)
@@ -107,21 +117,27 @@ class ImitationTask:
         return Frame(root, root_mat, heading, to_frame(heading, site_pos - root.unsqueeze(1)))
 
     # --- reset ----------------------------------------------------------------------------
-    def _sample_starts(self, count: int) -> torch.Tensor:
-        span = self.ref.num_frames if self.ref.cyclic else max(1, self.ref.num_frames - 1 - int(self.future.max()) - 10)
-        return torch.randint(0, span, (count,), generator=self.generator).to(self.device)
+    def _sample_starts(self, count: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """(clip, start frame) per new episode: a clip from the sampler, a uniform start in it
+        (leaving room for the lookahead in a clip that ends)."""
+        clip = self.sampler.sample(count).to(self.device)
+        length = self.ref.lengths[clip]
+        span = torch.where(self.ref.cyclic_clips[clip], length, (length - 1 - int(self.future.max()) - 10).clamp_min(1))
+        u = torch.rand(count, generator=self.generator).to(self.device)
+        return clip, (u * span).long().clamp_max(span - 1)
 
     def _reset_envs(self, ids: torch.Tensor) -> None:
         if len(ids) == 0:
             return
-        start = self._sample_starts(len(ids))
-        frame = self.ref.at(start)
+        clip, start = self._sample_starts(len(ids))
+        frame = self.ref.at(start, clip)
         self.sim.reset(ids, frame.qpos, frame.qvel, None)
+        self.clip[ids] = clip
         self.start[ids] = start
         self.t[ids] = 0
         self.prev_action[ids] = 0.0
         self.episode_return[ids] = 0.0
-        self.prev_rel[ids] = self.ref.at(start - 1).rel_site_pos
+        self.prev_rel[ids] = self.ref.at(start - 1, clip).rel_site_pos
 
     def reset(self) -> torch.Tensor:
         self._reset_envs(torch.arange(self.num_envs, device=self.device))
@@ -138,7 +154,9 @@ class ImitationTask:
             parts += [s.qpos[:, 2:3], gravity, to_frame(heading, s.qvel[:, :3]), s.qvel[:, 3:6]]
         parts += [s.qpos[:, self.joint_qadr], 0.1 * s.qvel[:, self.joint_vadr]]
         parts += [s.muscle_length, 0.1 * s.muscle_velocity, 1e-3 * s.muscle_force, s.act]
-        fut = self.ref.at(self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0))  # (N, K)
+        fut = self.ref.at(
+            self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0), self.clip.unsqueeze(1)
+        )  # (N, K)
         ref_root_local = to_frame(heading, fut.root_pos - root.unsqueeze(1))
         parts += [
             fut.rel_site_pos.flatten(1),
@@ -184,15 +202,17 @@ class ImitationTask:
         self.t += 1
         s = self.sim.state()
         frame = self._frame(s.qpos, s.site_pos)
-        ref = self.ref.at(self.start + self.t)
+        ref = self.ref.at(self.start + self.t, self.clip)
         errors, site_dev, root_dev = self._errors(s, frame, ref)
         reward, terms = tracking_reward(errors, self.cfg.weights, self.cfg.scales)
         failed = (site_dev > self.cfg.site_deviation_threshold) | (root_dev > self.cfg.root_deviation_threshold)
         terminated = failed | unstable
         reward = torch.where(unstable | ~torch.isfinite(reward), torch.zeros_like(reward), reward)
         truncated = ~terminated & (self.t >= self.cfg.max_episode_steps)
-        if not self.ref.cyclic:
-            truncated |= ~terminated & (self.start + self.t + self.future.max() >= self.ref.num_frames - 1)
+        clip_ends = ~self.ref.cyclic_clips[self.clip] & (
+            self.start + self.t + self.future.max() >= self.ref.lengths[self.clip] - 1
+        )
+        truncated |= ~terminated & clip_ends
         self.episode_return += reward
         done = terminated | truncated
         # Observe once per step: before resets only when an episode was truncated (its value is
@@ -214,6 +234,7 @@ class ImitationTask:
             "episode_success": truncated[done].clone(),
         }
         ids = torch.nonzero(done).flatten()
+        self.sampler.update(self.clip[ids], terminated[ids])
         if len(ids):
             self._reset_envs(ids)
             s = self.sim.state()

@@ -28,15 +28,17 @@ class ReferenceFrame:
 
 
 class ReferenceTrajectory:
-    """A motion resampled to the control rate, with site poses and velocities precomputed.
+    """Motions resampled to the control rate, with site poses and velocities precomputed.
 
-    Cyclic motions are indexed past their end: frame `f` reads frame `f % T` shifted by
-    `(f // T) * loop_offset`, so a 6 s walk can be tracked for as long as an episode lasts.
+    Several clips (a motion library) are packed into one table; a lookup names a clip and a
+    frame in it. Cyclic clips are indexed past their end: frame `f` reads frame `f % T` shifted
+    by `(f // T) * loop_offset`, so a 6 s walk can be tracked for as long as an episode lasts;
+    other clips hold their last frame.
     """
 
     def __init__(
         self,
-        motion: Motion,
+        motions: Motion | list[Motion],
         model: mujoco.MjModel,
         site_ids: np.ndarray,
         control_dt: float,
@@ -45,49 +47,72 @@ class ReferenceTrajectory:
     ):
         """`relative(qpos, site_pos)` gives site positions relative to the root in its heading
         frame; it is applied to every frame once here, so lookups are plain indexing."""
-        motion.check_body(model)
-        m = motion.resample(1.0 / control_dt, model)
-        pos, mat = site_poses(model, m.qpos, site_ids)
+        motions = [motions] if isinstance(motions, Motion) else list(motions)
+        if not motions:
+            raise ValueError("a reference needs at least one motion")
         as_t = lambda a: torch.as_tensor(a, dtype=torch.float32, device=device)  # noqa: E731
-        self.num_frames = m.num_frames
-        self.cyclic = m.cyclic
         self.free_root = has_free_root(model)
-        self.qpos, self.qvel = as_t(m.qpos), as_t(m.qvel)
-        self.site_pos, self.site_mat = as_t(pos), as_t(mat)
-        self.rel_site_pos = relative(self.qpos, self.site_pos)
-        # Velocity of the relative positions, by backward differences (wrapping if cyclic).
-        prev = torch.roll(self.rel_site_pos, 1, dims=0)
-        if not self.cyclic:
-            prev[0] = self.rel_site_pos[0]
-        self.rel_site_vel = (self.rel_site_pos - prev) / control_dt
-        self.root_pos = self.site_pos[:, 0] if self.free_root else torch.zeros(self.num_frames, 3, device=device)
-        self.loop_offset = as_t(m.loop_offset if m.cyclic else np.zeros(3))
-        # One packed row per frame, so that a lookup is a single gather (this runs every step).
-        fields = {
-            "qpos": self.qpos,
-            "qvel": self.qvel,
-            "site_pos": self.site_pos,
-            "site_mat": self.site_mat,
-            "rel_site_pos": self.rel_site_pos,
-            "rel_site_vel": self.rel_site_vel,
-            "root_pos": self.root_pos,
-        }
-        self._shapes = {k: v.shape[1:] for k, v in fields.items()}
-        self._table = torch.cat([v.reshape(self.num_frames, -1) for v in fields.values()], dim=1)
+        rows, lengths, cyclic, offsets = [], [], [], []
+        for motion in motions:
+            motion.check_body(model)
+            m = motion.resample(1.0 / control_dt, model)
+            rows.append(self._clip_rows(m, model, site_ids, control_dt, as_t, relative))
+            lengths.append(m.num_frames)
+            cyclic.append(m.cyclic)
+            offsets.append(m.loop_offset if m.cyclic else np.zeros(3))
+        self.num_clips = len(motions)
+        self.lengths = torch.as_tensor(lengths, dtype=torch.long, device=device)
+        self.first = torch.cumsum(self.lengths, 0) - self.lengths
+        self.cyclic_clips = torch.as_tensor(cyclic, dtype=torch.bool, device=device)
+        self.loop_offsets = as_t(np.stack(offsets))
+        self._shapes = {k: v.shape[1:] for k, v in rows[0].items()}
+        self._table = torch.cat([torch.cat([v.reshape(v.shape[0], -1) for v in r.values()], dim=1) for r in rows])
 
-    def at(self, frame: torch.Tensor) -> ReferenceFrame:
-        if self.cyclic:
-            index = torch.remainder(frame, self.num_frames)
-        else:
-            index = frame.clamp(0, self.num_frames - 1)
-        rows = self._table[index]
+    # Single-clip views, for code that tracks one motion.
+    @property
+    def num_frames(self) -> int:
+        return int(self.lengths[0])
+
+    @property
+    def cyclic(self) -> bool:
+        return bool(self.cyclic_clips.all())
+
+    def _clip_rows(self, m: Motion, model, site_ids, control_dt, as_t, relative) -> dict[str, torch.Tensor]:
+        pos, mat = site_poses(model, m.qpos, site_ids)
+        qpos, qvel = as_t(m.qpos), as_t(m.qvel)
+        site_pos, site_mat = as_t(pos), as_t(mat)
+        rel_site_pos = relative(qpos, site_pos)
+        # Velocity of the relative positions, by backward differences (wrapping if cyclic).
+        prev = torch.roll(rel_site_pos, 1, dims=0)
+        if not m.cyclic:
+            prev[0] = rel_site_pos[0]
+        root_pos = site_pos[:, 0] if self.free_root else torch.zeros(m.num_frames, 3, device=qpos.device)
+        # One packed row per frame, so that a lookup is a single gather (this runs every step).
+        return {
+            "qpos": qpos,
+            "qvel": qvel,
+            "site_pos": site_pos,
+            "site_mat": site_mat,
+            "rel_site_pos": rel_site_pos,
+            "rel_site_vel": (rel_site_pos - prev) / control_dt,
+            "root_pos": root_pos,
+        }
+
+    def at(self, frame: torch.Tensor, clip: torch.Tensor | None = None) -> ReferenceFrame:
+        """Reference values at `frame` of `clip` (broadcast to `frame`'s shape; default clip 0)."""
+        clip = torch.zeros_like(frame) if clip is None else clip.expand_as(frame)
+        length = self.lengths[clip]
+        cyclic = self.cyclic_clips[clip]
+        local = torch.where(cyclic, torch.remainder(frame, length), torch.minimum(frame.clamp_min(0), length - 1))
+        rows = self._table[self.first[clip] + local]
         out, col = {}, 0
         for name, shape in self._shapes.items():
             width = shape.numel()
             out[name] = rows[..., col : col + width].reshape(frame.shape + shape)
             col += width
-        if self.cyclic and self.free_root:
-            shift = torch.div(frame, self.num_frames, rounding_mode="floor").unsqueeze(-1) * self.loop_offset
+        if self.free_root and bool(self.cyclic_clips.any()):
+            laps = torch.where(cyclic, torch.div(frame, length, rounding_mode="floor"), torch.zeros_like(frame))
+            shift = laps.unsqueeze(-1) * self.loop_offsets[clip]
             out["qpos"] = torch.cat([out["qpos"][..., :3] + shift, out["qpos"][..., 3:]], dim=-1)
             out["site_pos"] = out["site_pos"] + shift.unsqueeze(-2)
             out["root_pos"] = out["root_pos"] + shift

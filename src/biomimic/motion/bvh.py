@@ -1,0 +1,189 @@
+"""BVH (Biovision hierarchy) files to joint trajectories.
+
+Any channel order per joint is honoured: rotations compose in the order the channels are
+listed (`Zrotation Xrotation Yrotation` is R = Rz Rx Ry), and position channels, where a joint
+has them, give its translation in the parent frame in place of the OFFSET (as exporters write
+the root). Units and up axis are the caller's to state: BVH files do not record them.
+Written here because the PyPI BVH readers either skip channel-order edge cases or pull in
+large dependencies; the format is small.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from biomimic.errors import MotionFormatError
+from biomimic.motion.markers import MarkerSet
+
+_CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
+
+
+@dataclass
+class _Joint:
+    name: str
+    parent: int
+    offset: np.ndarray
+    channels: list[str] = field(default_factory=list)
+    channel_start: int = 0
+
+
+def _axis_rotation(axis: str, angle: np.ndarray) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    one, zero = np.ones_like(angle), np.zeros_like(angle)
+    rows = {
+        "X": [one, zero, zero, zero, c, -s, zero, s, c],
+        "Y": [c, zero, s, zero, one, zero, -s, zero, c],
+        "Z": [c, -s, zero, s, c, zero, zero, zero, one],
+    }[axis]
+    return np.stack(rows, axis=-1).reshape(angle.shape + (3, 3))
+
+
+class _Parser:
+    def __init__(self, text: str, path: Path):
+        self.tokens = text.split()
+        self.i = 0
+        self.path = path
+        self.joints: list[_Joint] = []
+        self.num_channels = 0
+
+    def error(self, what: str) -> MotionFormatError:
+        return MotionFormatError(f"{self.path}: {what} (at token {self.i}: {self.peek()!r})")
+
+    def peek(self) -> str:
+        return self.tokens[self.i] if self.i < len(self.tokens) else "<end of file>"
+
+    def take(self, expected: str | None = None) -> str:
+        tok = self.peek()
+        if expected is not None and tok.upper() != expected.upper():
+            raise self.error(f"expected {expected!r}")
+        self.i += 1
+        return tok
+
+    def number(self, what: str) -> float:
+        tok = self.take()
+        try:
+            return float(tok)
+        except ValueError:
+            self.i -= 1
+            raise self.error(f"expected a number for {what}") from None
+
+    def joint(self, parent: int, name: str) -> None:
+        self.take("{")
+        self.take("OFFSET")
+        offset = np.array([self.number(f"OFFSET of {name}") for _ in range(3)])
+        index = len(self.joints)
+        joint = _Joint(name, parent, offset)
+        self.joints.append(joint)
+        if self.peek().upper() == "CHANNELS":
+            self.take()
+            n = int(self.number(f"CHANNELS count of {name}"))
+            for _ in range(n):
+                ch = self.take()
+                if ch not in _CHANNELS:
+                    raise self.error(f"joint {name!r} has unknown channel {ch!r}; known: {', '.join(_CHANNELS)}")
+                joint.channels.append(ch)
+            joint.channel_start = self.num_channels
+            self.num_channels += n
+        while self.peek() != "}":
+            kind = self.take().upper()
+            if kind == "JOINT":
+                self.joint(index, self.take())
+            elif kind == "END":
+                self.take("Site")
+                self.end_site(index)
+            else:
+                self.i -= 1
+                raise self.error(f"expected JOINT, End Site or '}}' inside {name!r}")
+        self.take("}")
+
+    def end_site(self, parent: int) -> None:
+        self.take("{")
+        self.take("OFFSET")
+        name = f"{self.joints[parent].name}_end"
+        offset = np.array([self.number(f"OFFSET of {name}") for _ in range(3)])
+        self.take("}")
+        self.joints.append(_Joint(name, parent, offset))
+
+    def parse(self) -> tuple[list[_Joint], float, np.ndarray]:
+        self.take("HIERARCHY")
+        self.take("ROOT")
+        self.joint(-1, self.take())
+        self.take("MOTION")
+        self.take("Frames:")
+        frames = int(self.number("Frames"))
+        self.take("Frame")
+        self.take("Time:")
+        frame_time = self.number("Frame Time")
+        if frame_time <= 0:
+            raise self.error(f"Frame Time must be positive, got {frame_time}")
+        values = self.tokens[self.i :]
+        expected = frames * self.num_channels
+        if len(values) != expected:
+            got = len(values) / self.num_channels if self.num_channels else 0
+            raise MotionFormatError(
+                f"{self.path}: header says {frames} frames of {self.num_channels} channels, "
+                f"the data holds {got:.2f} frames ({len(values)} values)"
+            )
+        try:
+            data = np.array(values, dtype=np.float64).reshape(frames, self.num_channels)
+        except ValueError:
+            bad = next(k for k, v in enumerate(values) if not _is_number(v))
+            raise MotionFormatError(
+                f"{self.path}: frame {bad // self.num_channels}, channel {bad % self.num_channels}: "
+                f"{values[bad]!r} is not a number"
+            ) from None
+        bad = ~np.isfinite(data).all(axis=1)
+        if bad.any():
+            raise MotionFormatError(f"{self.path}: NaN or infinite value in frame {int(np.argmax(bad))}")
+        return self.joints, 1.0 / frame_time, data
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+def load_bvh(path: str | os.PathLike, unit: str = "cm", up_axis: str = "y") -> MarkerSet:
+    """World positions and orientations of every joint (and End Site, named `<parent>_end`)."""
+    path = Path(path)
+    if not path.is_file():
+        raise MotionFormatError(f"{path}: no such BVH file")
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError as exc:
+        raise MotionFormatError(f"{path}: not a text BVH file ({exc})") from exc
+    joints, fps, data = _Parser(text, path).parse()
+    T = data.shape[0]
+    if T < 2:
+        raise MotionFormatError(f"{path}: needs at least 2 frames, has {T}")
+    pos = np.empty((T, len(joints), 3))
+    rot = np.empty((T, len(joints), 3, 3))
+    for j, joint in enumerate(joints):
+        local_rot = np.broadcast_to(np.eye(3), (T, 3, 3)).copy()
+        translation = np.broadcast_to(joint.offset, (T, 3)).copy()
+        position_channels = [c for c in joint.channels if c.endswith("position")]
+        if position_channels:
+            translation = np.zeros((T, 3)) if len(position_channels) == 3 else translation
+        for k, ch in enumerate(joint.channels):
+            value = data[:, joint.channel_start + k]
+            axis = ch[0]
+            if ch.endswith("position"):
+                translation[:, "XYZ".index(axis)] = value
+            else:
+                local_rot = local_rot @ _axis_rotation(axis, np.deg2rad(value))
+        if joint.parent < 0:
+            rot[:, j], pos[:, j] = local_rot, translation
+        else:
+            parent_rot = rot[:, joint.parent]
+            rot[:, j] = parent_rot @ local_rot
+            pos[:, j] = pos[:, joint.parent] + np.einsum("tij,tj->ti", parent_rot, translation)
+    names = [j.name for j in joints]
+    meta = {"format": "bvh", "channels": int(data.shape[1])}
+    return MarkerSet(fps, names, pos, rot, str(path), meta).to_world(unit, up_axis)

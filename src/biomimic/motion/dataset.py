@@ -1,0 +1,322 @@
+"""Retargeting at dataset scale: a file or a folder tree of clips, several worker processes,
+a cache that survives interruption, and a summary table.
+
+Each clip is written as `OUT/<relative path>.npz` and then recorded in `OUT/.cache/` under a
+key of the source file's content and the settings; a rerun skips clips whose record and output
+both exist with the same key. Outputs and records are written atomically, so a run killed at
+any moment loses at most the clips in flight.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import multiprocessing
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from biomimic.errors import BioMimicError, MotionFormatError
+from biomimic.motion.library import write_atomic, write_library
+from biomimic.motion.markers import MarkerSet
+from biomimic.motion.motion import Motion
+from biomimic.motion.quality import QualityThresholds, retarget_quality
+from biomimic.motion.retarget import RetargetConfig, Retargeter
+from biomimic.motion.site_maps import DEFAULT_MAPS, SiteMap, load_site_map
+
+SOURCE_SUFFIXES = (".npz", ".bvh", ".c3d", ".mot", ".sto", ".csv")
+SUMMARY_FIELDS = (
+    "clip", "status", "file", "frames", "seconds", "flagged", "joint_limit_violation_rate", "tendon_jump_rate",
+    "site_rmse_m", "max_penetration_m", "max_floating_m", "foot_skate_m_s", "max_joint_velocity_rad_s",
+    "reasons", "error",
+)  # fmt: skip
+
+
+@dataclass
+class SourceOptions:
+    """How to read source files: conventions the files themselves may not state."""
+
+    smpl_model: str | None = None
+    """SMPL-family model file or folder (else $BIOMIMIC_SMPL_MODEL); needed for AMASS/SMPL-X."""
+    site_map: str | None = None
+    """JSON {site: [point names]}; default: by format (SMPL joints, CMU BVH, Plug-in Gait C3D),
+    or the points' own names when they are the body's mimic sites."""
+    up_axis: str | None = None
+    """Source up axis ('z' or 'y'); default per format: AMASS/C3D z, BVH y."""
+    unit: str | None = None
+    """Length unit of BVH/C3D points (default: BVH cm, C3D from its header)."""
+    fps: float | None = None
+    """Frame rate for files that do not state one (CSV without a time column)."""
+    angle_unit: str = "deg"
+    """Angle unit of CSV joint-angle tables."""
+    strict_columns: bool = False
+    """Fail on .mot/.sto/.csv columns the body has no joint for (default: drop and record them)."""
+
+
+@dataclass
+class DatasetConfig:
+    body: str = "legs22"
+    workers: int = 2
+    test_fraction: float = 0.1
+    source: SourceOptions = field(default_factory=SourceOptions)
+    retarget: RetargetConfig = field(default_factory=RetargetConfig)
+    thresholds: QualityThresholds = field(default_factory=QualityThresholds)
+
+    def key(self) -> str:
+        """What a cached result depends on besides the source file."""
+        return json.dumps(asdict(self) | {"workers": None}, sort_keys=True)
+
+
+def _site_map_for(markers: MarkerSet, site_names: list[str], fmt: str, opts: SourceOptions) -> SiteMap:
+    if opts.site_map:
+        return load_site_map(opts.site_map)
+    own = [n for n in site_names if n in markers.names]
+    if len(own) >= 3:  # points already named by the body's sites (e.g. a marker set made from a body)
+        return {n.removeprefix("mimic_"): [n] for n in own}
+    return DEFAULT_MAPS[fmt]
+
+
+def read_markers(path: Path, opts: SourceOptions) -> tuple[MarkerSet, str] | None:
+    """The points of a point-based source and its format family, or None for joint tables."""
+    from biomimic.motion import bvh, c3d, smpl
+
+    suffix = path.suffix.lower()
+    if suffix == ".bvh":
+        return bvh.load_bvh(path, unit=opts.unit or "cm", up_axis=opts.up_axis or "y"), "bvh"
+    if suffix == ".c3d":
+        return c3d.load_c3d(path, up_axis=opts.up_axis or "z", unit=opts.unit), "c3d"
+    if suffix == ".npz":
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                keys = set(f.files)
+        except Exception as exc:
+            raise MotionFormatError(f"{path}: not a readable .npz file ({exc})") from exc
+        if {"poses", "trans"} <= keys:
+            return smpl.load_amass(path, opts.smpl_model, opts.up_axis or "z", opts.fps), "smpl"
+        if {"root_orient", "pose_body"} <= keys:
+            return smpl.load_smplx(path, opts.smpl_model, opts.up_axis or "z", opts.fps), "smpl"
+        raise MotionFormatError(
+            f"{path}: .npz is neither AMASS SMPL-H (poses, trans) nor SMPL-X (root_orient, pose_body); "
+            f"it has {', '.join(sorted(keys)[:8])}"
+        )
+    return None
+
+
+class ClipConverter:
+    """Converts one source file to a Motion for one body; reused across a worker's clips."""
+
+    def __init__(self, cfg: DatasetConfig):
+        from biomimic.bodies import load_body
+
+        self.cfg = cfg
+        self.body = load_body(cfg.body)
+        self.retargeter = Retargeter(self.body, cfg.retarget)
+
+    def convert(self, path: Path, name: str) -> Motion:
+        opts = self.cfg.source
+        found = read_markers(path, opts)
+        if found is not None:
+            markers, fmt = found
+            site_map = _site_map_for(markers, self.retargeter.site_names, fmt, opts)
+            return self.retargeter.retarget(markers, site_map, name=name)
+        return self._from_joint_table(path, name)
+
+    def _from_joint_table(self, path: Path, name: str) -> Motion:
+        from biomimic.motion import joint_angles
+
+        opts = self.cfg.source
+        suffix = path.suffix.lower()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # dropped columns are recorded in the metadata
+            if suffix in (".mot", ".sto"):
+                motion = joint_angles.load_opensim(path, self.body, opts.fps, opts.strict_columns)
+            elif suffix == ".csv":
+                motion = joint_angles.load_angle_csv(path, self.body, opts.angle_unit, opts.fps, opts.strict_columns)
+            else:
+                raise MotionFormatError(
+                    f"{path}: unknown motion format {suffix!r}; known: {', '.join(SOURCE_SUFFIXES)}"
+                )
+        rt = self.retargeter
+        motion = motion.resample(rt.fps, self.body.model)
+        qpos = rt.fix_ground(motion.qpos) if rt.has_feet and rt.cfg.fix_ground else motion.qpos
+        targets = MarkerSet(rt.fps, list(rt.site_names), motion.site_pos, None, str(path))
+        from biomimic.motion.kinematics import finite_difference_qvel, site_poses
+
+        site_pos = site_poses(self.body.model, qpos, rt.site_ids)[0]
+        quality = retarget_quality(
+            self.body.model,
+            qpos,
+            rt.fps,
+            site_pos,
+            targets,
+            rt.site_names,
+            self.cfg.thresholds,
+            rt.has_feet,
+            rt.forward_axis,
+        )
+        meta = dict(motion.metadata, name=name, quality=quality.as_dict())
+        return Motion(
+            fps=rt.fps,
+            qpos=qpos,
+            qvel=finite_difference_qvel(self.body.model, qpos, rt.fps),
+            joint_names=motion.joint_names,
+            body=motion.body,
+            site_names=motion.site_names,
+            site_pos=site_pos,
+            metadata=meta,
+        )
+
+
+def find_sources(src: Path) -> list[Path]:
+    if src.is_file():
+        return [src]
+    if not src.is_dir():
+        raise MotionFormatError(f"{src}: no such file or folder")
+    found = sorted(p for p in src.rglob("*") if p.is_file() and p.suffix.lower() in SOURCE_SUFFIXES)
+    return [p for p in found if not any(part.startswith(".") for part in p.relative_to(src).parts)]
+
+
+def _file_hash(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _cache_record(out: Path, clip: str) -> Path:
+    return out / ".cache" / f"{clip}.json"
+
+
+def _row(clip: str, status: str, file: str = "", motion: Motion | None = None, error: str = "") -> dict:
+    row = {k: "" for k in SUMMARY_FIELDS} | {"clip": clip, "status": status, "file": file, "error": error}
+    if motion is not None:
+        q = motion.metadata.get("quality", {})
+        row |= {k: q[k] for k in SUMMARY_FIELDS if k in q}
+        row |= {"frames": motion.num_frames, "seconds": round(motion.duration, 3), "flagged": bool(q.get("flagged"))}
+        row["reasons"] = "; ".join(q.get("reasons", []))
+    else:
+        row["flagged"] = True
+    return row
+
+
+_WORKER: ClipConverter | None = None
+
+
+def _convert_job(cfg: DatasetConfig, src: str, out: str, clip: str, key: str) -> dict:
+    """Worker entry point: convert, write the Motion, then its cache record (in that order)."""
+    global _WORKER
+    if _WORKER is None or _WORKER.cfg != cfg:
+        _WORKER = ClipConverter(cfg)
+    out_dir, file = Path(out), f"{clip}.npz"
+    try:
+        motion = _WORKER.convert(Path(src), clip)
+    except BioMimicError as exc:
+        return _row(clip, "error", error=str(exc))
+    except Exception as exc:  # an IK or physics failure on one clip must not stop the dataset
+        return _row(clip, "error", error=f"{type(exc).__name__}: {exc}")
+    motion.save(out_dir / file)
+    row = _row(clip, "done", file, motion)
+    record = _cache_record(out_dir, clip)
+    record.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(record, json.dumps({"key": key, "row": row}))
+    return row
+
+
+def _cached(out: Path, clip: str, key: str) -> dict | None:
+    record = _cache_record(out, clip)
+    try:
+        data = json.loads(record.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    if data.get("key") != key or not (out / data["row"]["file"]).is_file():
+        return None
+    return data["row"] | {"status": "cached"}
+
+
+def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = True) -> list[dict]:
+    """Convert every clip under `src` into `out`; returns the summary rows (also written as
+    `summary.csv`/`summary.json`) and writes the motion library manifest and split lists."""
+    from tqdm import tqdm
+
+    src, out = Path(src), Path(out)
+    sources = find_sources(src)
+    if not sources:
+        raise MotionFormatError(f"{src}: no motion files ({', '.join(SOURCE_SUFFIXES)})")
+    out.mkdir(parents=True, exist_ok=True)
+    base = src if src.is_dir() else src.parent
+    settings = cfg.key()
+    rows, jobs = [], []
+    for path in sources:
+        clip = path.relative_to(base).with_suffix("").as_posix()
+        key = hashlib.sha256((_file_hash(path) + settings).encode()).hexdigest()
+        hit = _cached(out, clip, key)
+        if hit is not None:
+            rows.append(hit)
+        else:
+            jobs.append((str(path), clip, key))
+    bar = tqdm(total=len(sources), initial=len(rows), desc=f"retarget -> {cfg.body}", unit="clip", disable=not progress)
+    start = time.perf_counter()
+    if jobs and cfg.workers > 1:
+        # Spawned workers: a forked copy of a process holding torch/MuJoCo threads can deadlock.
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(cfg.workers, len(jobs)), mp_context=ctx) as pool:
+            futures = [pool.submit(_convert_job, cfg, s, str(out), c, k) for s, c, k in jobs]
+            for fut in as_completed(futures):
+                rows.append(fut.result())
+                bar.update(1)
+    else:
+        for s, c, k in jobs:
+            rows.append(_convert_job(cfg, s, str(out), c, k))
+            bar.update(1)
+    bar.close()
+    rows.sort(key=lambda r: r["clip"])
+    write_summary(out, rows, time.perf_counter() - start)
+    write_library(out, cfg.body, rows, cfg.test_fraction)
+    return rows
+
+
+def write_summary(out: Path, rows: list[dict], seconds: float) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=SUMMARY_FIELDS)
+    writer.writeheader()
+    writer.writerows(rows)
+    write_atomic(out / "summary.csv", buf.getvalue())
+    counts = {s: sum(r["status"] == s for r in rows) for s in ("done", "cached", "error")}
+    flagged = sum(bool(r["flagged"]) and r["status"] != "error" for r in rows)
+    write_atomic(
+        out / "summary.json",
+        json.dumps(
+            {"clips": len(rows), **counts, "flagged": flagged, "seconds": round(seconds, 2), "rows": rows}, indent=1
+        ),
+    )
+
+
+def format_summary(rows: list[dict]) -> str:
+    """A fixed-width table for the terminal."""
+    cols = [
+        ("clip", 28),
+        ("status", 7),
+        ("frames", 6),
+        ("site_rmse_m", 11),
+        ("joint_limit_violation_rate", 9),
+        ("tendon_jump_rate", 9),
+        ("foot_skate_m_s", 9),
+        ("flagged", 7),
+    ]
+    heads = {"joint_limit_violation_rate": "limits", "tendon_jump_rate": "tendon", "foot_skate_m_s": "skate"}
+    lines = [" ".join(heads.get(c, c)[:w].ljust(w) for c, w in cols)]
+    for r in rows:
+        cells = []
+        for c, w in cols:
+            v = r.get(c, "")
+            text = f"{v:.4f}" if isinstance(v, float) else str(v)
+            cells.append(text[-w:].ljust(w) if c == "clip" else text[:w].ljust(w))
+        lines.append(" ".join(cells) + (f"  {r['error'][:80]}" if r.get("error") else ""))
+    return "\n".join(lines)

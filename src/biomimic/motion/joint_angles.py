@@ -1,0 +1,200 @@
+"""Joint-angle tables to Motions: OpenSim `.mot`/`.sto` files and plain CSV.
+
+The bodies' joints follow OpenSim coordinate names (`hip_flexion_r`, `knee_angle_r`, ...), so a
+table maps onto a body by name, with the body's sign conventions (`BodyInfo.opensim_signs`) and,
+for a free-root body, the OpenSim pelvis coordinates mapped onto the root. OpenSim's ground frame
+is y up, x forward; BioMimic's world is z up with the body facing its `forward_axis`.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import warnings
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from biomimic.bodies.scene import Body
+from biomimic.errors import MotionFormatError
+from biomimic.motion.kinematics import SCALAR_JOINTS, apply_joint_equalities, finite_difference_qvel, site_positions
+from biomimic.motion.motion import Motion
+
+PELVIS_ROTATIONS = ("pelvis_tilt", "pelvis_list", "pelvis_rotation")  # about OpenSim z, x, y, in order
+PELVIS_TRANSLATIONS = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
+ANGLE_UNITS = ("deg", "rad")
+
+
+def opensim_to_world(forward_axis) -> np.ndarray:
+    """Rotation taking OpenSim ground axes (x forward, y up, z right) to the world, for a body
+    that faces `forward_axis` at qpos0 (z up)."""
+    fwd = np.asarray(forward_axis, dtype=np.float64)
+    up = np.array([0.0, 0.0, 1.0])
+    return np.stack([fwd, up, np.cross(fwd, up)], axis=1)
+
+
+def read_opensim_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], bool]:
+    """Columns of a `.mot`/`.sto` file and whether its angles are in degrees (`inDegrees`)."""
+    path = Path(path)
+    if not path.is_file():
+        raise MotionFormatError(f"{path}: no such OpenSim file")
+    lines = path.read_text(errors="replace").splitlines()
+    try:
+        end = next(i for i, line in enumerate(lines) if line.strip().lower() == "endheader")
+    except StopIteration:
+        raise MotionFormatError(f"{path}: no 'endheader' line; not an OpenSim .mot/.sto file") from None
+    header = {}
+    for line in lines[:end]:
+        if "=" in line:
+            key, _, value = line.partition("=")
+            header[key.strip().lower()] = value.strip().lower()
+    if "indegrees" not in header:
+        raise MotionFormatError(f"{path}: header has no 'inDegrees=yes|no' line, so the angle unit is unknown")
+    in_degrees = header["indegrees"] in ("yes", "true", "1")
+    body = [line for line in lines[end + 1 :] if line.strip()]
+    if not body:
+        raise MotionFormatError(f"{path}: no column labels after 'endheader'")
+    labels = body[0].split("\t") if "\t" in body[0] else body[0].split()
+    return _columns(path, [s.strip() for s in labels], [row.split() for row in body[1:]], first_row=end + 3), in_degrees
+
+
+def read_csv_table(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    path = Path(path)
+    if not path.is_file():
+        raise MotionFormatError(f"{path}: no such CSV file")
+    with path.open(newline="") as f:
+        rows = [r for r in csv.reader(f) if r and any(c.strip() for c in r)]
+    if not rows:
+        raise MotionFormatError(f"{path}: empty CSV file")
+    return _columns(path, [s.strip() for s in rows[0]], rows[1:], first_row=2)
+
+
+def _columns(path: Path, labels: list[str], rows: list[list[str]], first_row: int) -> dict[str, np.ndarray]:
+    if len(set(labels)) != len(labels):
+        raise MotionFormatError(f"{path}: duplicate column names {sorted({x for x in labels if labels.count(x) > 1})}")
+    if len(rows) < 2:
+        raise MotionFormatError(f"{path}: needs at least 2 rows of data, has {len(rows)}")
+    data = np.empty((len(rows), len(labels)))
+    for r, row in enumerate(rows):
+        if len(row) != len(labels):
+            raise MotionFormatError(
+                f"{path}: line {first_row + r} has {len(row)} values, the header names {len(labels)} columns"
+            )
+        for c, value in enumerate(row):
+            try:
+                data[r, c] = float(value)
+            except ValueError:
+                raise MotionFormatError(
+                    f"{path}: line {first_row + r}, column {labels[c]!r}: {value!r} is not a number"
+                ) from None
+    bad = ~np.isfinite(data)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise MotionFormatError(f"{path}: line {first_row + r}, column {labels[c]!r} is NaN or infinite")
+    return {label: data[:, c] for c, label in enumerate(labels)}
+
+
+def _frame_rate(table: dict[str, np.ndarray], path: Path, fps: float | None) -> float:
+    if "time" in table:
+        dt = np.diff(table["time"])
+        if np.any(dt <= 0):
+            raise MotionFormatError(f"{path}: 'time' must increase, fails at row {int(np.argmax(dt <= 0)) + 1}")
+        if np.ptp(dt) > 1e-3 * np.mean(dt) + 1e-9:
+            raise MotionFormatError(
+                f"{path}: rows are not evenly spaced in time (steps {dt.min():.5f}..{dt.max():.5f} s)"
+            )
+        return float(1.0 / np.mean(dt))
+    if fps:
+        return float(fps)
+    raise MotionFormatError(f"{path}: no 'time' column; pass the frame rate with --fps")
+
+
+def table_to_motion(
+    table: dict[str, np.ndarray],
+    body: Body,
+    in_degrees: bool,
+    path: Path,
+    fps: float | None = None,
+    strict: bool = True,
+    source_format: str = "csv",
+) -> Motion:
+    """Map coordinate columns onto `body`'s joints. Columns the body lacks are an error when
+    `strict` (a typo must not vanish); otherwise they are dropped, warned about and recorded."""
+    model = body.model
+    rate = _frame_rate(table, path, fps)
+    T = len(next(iter(table.values())))
+    qpos = np.tile(model.qpos0, (T, 1))
+    signs = body.info.opensim_signs
+    used, unknown = [], []
+    for name, values in table.items():
+        if name == "time" or (body.free_root and name in PELVIS_ROTATIONS + PELVIS_TRANSLATIONS):
+            continue
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if jid < 0 or int(model.jnt_type[jid]) not in SCALAR_JOINTS:
+            unknown.append(name)
+            continue
+        hinge = model.jnt_type[jid] == mujoco.mjtJoint.mjJNT_HINGE
+        qpos[:, model.jnt_qposadr[jid]] = signs.get(name, 1.0) * (
+            np.deg2rad(values) if hinge and in_degrees else values
+        )
+        used.append(name)
+    if body.free_root:
+        pelvis = [c for c in PELVIS_ROTATIONS + PELVIS_TRANSLATIONS if c in table]
+        W = opensim_to_world(body.info.forward_axis)
+        angles = [
+            (np.deg2rad(table[c]) if in_degrees else table[c]) if c in table else np.zeros(T) for c in PELVIS_ROTATIONS
+        ]
+        R = _rot(2, angles[0]) @ _rot(0, angles[1]) @ _rot(1, angles[2])
+        world = W @ R @ W.T
+        for t in range(T):
+            mujoco.mju_mat2Quat(qpos[t, 3:7], world[t].ravel())
+        if all(c in table for c in PELVIS_TRANSLATIONS):
+            qpos[:, :3] = np.stack([table[c] for c in PELVIS_TRANSLATIONS], axis=1) @ W.T
+        used += pelvis
+    if not used:
+        raise MotionFormatError(
+            f"{path}: no column names a joint of body {body.info.name!r} (columns: {', '.join(list(table)[:8])} ...)"
+        )
+    if unknown:
+        msg = f"{path}: columns with no joint in body {body.info.name!r}: {', '.join(unknown)}"
+        if strict:
+            raise MotionFormatError(msg + " (use strict=False / --lenient to drop them)")
+        warnings.warn(msg + "; dropped", stacklevel=2)
+    apply_joint_equalities(model, qpos)
+    metadata = {"format": source_format, "source": str(path), "mapped_columns": used, "dropped_columns": unknown}
+    return Motion(
+        fps=rate,
+        qpos=qpos,
+        qvel=finite_difference_qvel(model, qpos, rate),
+        joint_names=body.joint_names,
+        body=body.info.name,
+        site_names=[n for n, _ in body.info.mimic_sites],
+        site_pos=site_positions(model, qpos, body.mimic_site_ids),
+        metadata=metadata,
+    )
+
+
+def _rot(axis: int, angle: np.ndarray) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.zeros(angle.shape + (3, 3))
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    R[..., axis, axis] = 1.0
+    R[..., i, i], R[..., i, j], R[..., j, i], R[..., j, j] = c, -s, s, c
+    return R
+
+
+def load_opensim(path: str | os.PathLike, body: Body, fps: float | None = None, strict: bool = False) -> Motion:
+    """An OpenSim `.mot`/`.sto` coordinates file. Not strict by default: IK results name every
+    coordinate of the subject's full model, and a leg body simply has fewer."""
+    table, in_degrees = read_opensim_table(path)
+    return table_to_motion(table, body, in_degrees, Path(path), fps, strict, "opensim")
+
+
+def load_angle_csv(
+    path: str | os.PathLike, body: Body, angle_unit: str = "deg", fps: float | None = None, strict: bool = True
+) -> Motion:
+    """A CSV with a header of joint (or OpenSim coordinate) names and an optional `time` column."""
+    if angle_unit not in ANGLE_UNITS:
+        raise MotionFormatError(f"angle unit must be one of {ANGLE_UNITS}, got {angle_unit!r}")
+    return table_to_motion(read_csv_table(path), body, angle_unit == "deg", Path(path), fps, strict, "csv")

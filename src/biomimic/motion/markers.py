@@ -1,0 +1,113 @@
+"""Point trajectories from motion capture, in one convention: metres, z up, world frame.
+
+Every loader of a point-based format (SMPL-family joints, BVH joints, C3D markers) returns a
+`MarkerSet`; the retargeter maps its points onto a body's mimic sites. Conventions are made
+explicit here, once: a source states its length unit and up axis and `to_world` converts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from biomimic.errors import MotionFormatError
+
+UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
+
+# Rotation taking a Y-up frame (x right/forward, y up) to Z-up: y -> z, z -> -y (right-handed).
+_Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+UP_AXES = ("z", "y")
+
+
+def unit_scale(unit: str) -> float:
+    try:
+        return UNIT_SCALE[unit.strip().lower()]
+    except KeyError:
+        raise MotionFormatError(f"unknown length unit {unit!r}; known: {', '.join(UNIT_SCALE)}") from None
+
+
+def up_rotation(up_axis: str) -> np.ndarray:
+    """The rotation that takes a source frame with `up_axis` up to BioMimic's z-up world."""
+    if up_axis == "z":
+        return np.eye(3)
+    if up_axis == "y":
+        return _Y_UP_TO_Z_UP.copy()
+    raise MotionFormatError(f"up axis must be one of {UP_AXES}, got {up_axis!r}")
+
+
+@dataclass
+class MarkerSet:
+    """Named point trajectories (T, M, 3) in metres, z up, with optional orientations."""
+
+    fps: float
+    names: list[str]
+    positions: np.ndarray  # (T, M, 3)
+    rotations: np.ndarray | None = None  # (T, M, 3, 3) world orientation of each point's segment
+    source: str = ""
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.fps) and self.fps > 0):
+            raise MotionFormatError(f"{self.source or 'markers'}: frame rate must be positive, got {self.fps}")
+        if self.positions.ndim != 3 or self.positions.shape[1:] != (len(self.names), 3):
+            raise MotionFormatError(
+                f"{self.source or 'markers'}: positions must have shape (frames, {len(self.names)}, 3), "
+                f"got {self.positions.shape}"
+            )
+        if len(set(self.names)) != len(self.names):
+            dup = sorted({n for n in self.names if self.names.count(n) > 1})
+            raise MotionFormatError(f"{self.source or 'markers'}: duplicate point names {dup[:5]}")
+        if self.positions.shape[0] < 2:
+            raise MotionFormatError(f"{self.source or 'markers'}: needs at least 2 frames")
+        if self.rotations is not None and self.rotations.shape != self.positions.shape + (3,):
+            raise MotionFormatError(
+                f"{self.source or 'markers'}: rotations must have shape {self.positions.shape + (3,)}"
+            )
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.positions.shape[0])
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise MotionFormatError(
+                f"{self.source or 'markers'}: no point named {name!r}; it has {', '.join(self.names[:12])}"
+                + (" ..." if len(self.names) > 12 else "")
+            ) from None
+
+    def to_world(self, unit: str = "m", up_axis: str = "z") -> MarkerSet:
+        """Convert from a source in `unit` with `up_axis` up to metres, z up."""
+        R = up_rotation(up_axis)
+        pos = unit_scale(unit) * self.positions @ R.T
+        rot = None if self.rotations is None else R @ self.rotations
+        meta = dict(self.metadata, converted_from={"unit": unit, "up_axis": up_axis})
+        return MarkerSet(self.fps, list(self.names), pos, rot, self.source, meta)
+
+    def combine(self, groups: dict[str, list[str]]) -> MarkerSet:
+        """A new set with one point per group: the mean of the named points (e.g. a knee joint
+        centre from its lateral and medial markers). Frames where a point is missing (NaN) are
+        filled by linear interpolation; a point missing throughout is an error."""
+        names, pos, rot = [], [], []
+        for new, members in groups.items():
+            idx = [self.index(m) for m in members]
+            pts = _fill_gaps(self.positions[:, idx].mean(axis=1), f"{self.source}: {new} ({'+'.join(members)})")
+            names.append(new)
+            pos.append(pts)
+            if self.rotations is not None:
+                rot.append(self.rotations[:, idx[0]])
+        rotations = np.stack(rot, axis=1) if rot and len(rot) == len(names) else None
+        return MarkerSet(self.fps, names, np.stack(pos, axis=1), rotations, self.source, dict(self.metadata))
+
+
+def _fill_gaps(points: np.ndarray, label: str) -> np.ndarray:
+    """Linear interpolation over frames where a (T, 3) trajectory is NaN (an occluded marker)."""
+    ok = np.isfinite(points).all(axis=1)
+    if ok.all():
+        return points
+    if not ok.any():
+        raise MotionFormatError(f"{label}: point is missing in every frame")
+    t = np.arange(len(points))
+    return np.stack([np.interp(t, t[ok], points[ok, k]) for k in range(3)], axis=1)

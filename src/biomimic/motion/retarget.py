@@ -1,0 +1,446 @@
+"""Retargeting: point trajectories from motion capture onto a body's mimic sites, with `mink` IK.
+
+Per clip: (1) map source points onto site keys and resample to the output rate; (2) fit the
+subject: one global scale from segment lengths, then per-site position (and rotation) offsets
+on a calibration frame; (3) solve IK frame by frame, warm-started, with position/orientation
+tasks at the sites, a posture prior, a damping task for frame-to-frame smoothness, the
+model's joint limits and its joint-equality couplings; (4) post-process contact: stance feet
+pinned in place (skating) and the root height corrected so stance feet touch the floor and no
+foot goes through it. The result is a `Motion` at the control rate with a quality report.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass
+
+import mink
+import mujoco
+import numpy as np
+
+from biomimic.bodies.registry import independent_joints
+from biomimic.bodies.scene import Body
+from biomimic.errors import MotionFormatError
+from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, finite_difference_qvel, site_poses
+from biomimic.motion.markers import MarkerSet
+from biomimic.motion.motion import Motion
+from biomimic.motion.quality import FOOT_BODIES, QualityThresholds, foot_heights, retarget_quality
+from biomimic.motion.site_maps import SiteMap
+from biomimic.motion.stance_ik import ik_model as sole_site_model
+
+# MarkerSet.metadata['frame'] of points that are a body's own sites (their rotations need no offset).
+SITE_FRAMES = "body_sites"
+
+# Segments whose length fixes the subject's scale (pairs of site keys; those present are used).
+SCALE_SEGMENTS = (
+    ("hip_r", "knee_r"),
+    ("knee_r", "ankle_r"),
+    ("hip_l", "knee_l"),
+    ("knee_l", "ankle_l"),
+    ("hip_r", "hip_l"),
+    ("shoulder_r", "elbow_r"),
+    ("elbow_r", "hand_r"),
+    ("shoulder_l", "elbow_l"),
+    ("elbow_l", "hand_l"),
+)  # fmt: skip  (each within one rigid segment or across a single joint: pose does not change it)
+
+
+@dataclass
+class RetargetConfig:
+    """IK and post-processing settings (defaults: the GMR-Fit style pipeline)."""
+
+    fps: float | None = None
+    """Output frame rate; None: the body's control rate."""
+    position_cost: float = 1.0
+    orientation_cost: float = 0.05
+    """Used only when the source gives segment orientations (SMPL, BVH)."""
+    posture_cost: float = 1e-3
+    """Pull towards the model's default pose: resolves redundancy, never dominates the sites."""
+    smoothing_cost: float = 0.05
+    """Damping of the per-frame change: frame-to-frame smoothness."""
+    joint_limits: bool = True
+    equality_constraints: bool = True
+    """Keep the model's coupled joints (knee translations, moving via-points) on their couplings."""
+    iterations: int = 20
+    """Most IK iterations per frame (warm-started frames converge in a few)."""
+    calibration_iterations: int = 200
+    tolerance: float = 1e-4
+    """Stop a frame when the largest joint step is below this (rad or m)."""
+    fit_scale: bool = True
+    fit_offsets: bool = True
+    calibration_frame: int = 0
+    fix_skate: bool = True
+    fix_ground: bool = True
+    stance_height: float = 0.05
+    """Ground fix: the lower foot is in support when within this of its low (m)."""
+    contact_height: float = 0.01
+    """Skate fix: a heel/toe sole point this close to the floor (m) and ..."""
+    contact_speed: float = 0.3
+    """... slower than this (m/s) is in contact, and is pinned there."""
+    contact_cost: float = 4.0
+    """Weight of a pinned sole point relative to a site target."""
+
+
+@dataclass
+class Calibration:
+    scale: float
+    position_offsets: np.ndarray  # (S, 3) in the root heading frame
+    rotation_offsets: np.ndarray | None  # (S, 3, 3)
+
+    def as_dict(self) -> dict:
+        return {
+            "scale": float(self.scale),
+            "max_offset_m": float(np.linalg.norm(self.position_offsets, axis=1).max(initial=0.0)),
+        }
+
+
+def map_to_sites(markers: MarkerSet, body: Body, site_map: SiteMap) -> MarkerSet:
+    """Points named by the body's mimic sites, each the mean of its mapped source points."""
+    site_names = [n for n, _ in body.info.mimic_sites]
+    groups = {}
+    for name in site_names:
+        key = name.removeprefix("mimic_")
+        if key in site_map:
+            groups[name] = site_map[key]
+    unknown = [k for k in site_map if f"mimic_{k}" not in site_names]
+    if unknown:
+        raise MotionFormatError(
+            f"site map names sites body {body.info.name!r} does not have: {unknown}; "
+            f"its sites: {', '.join(n.removeprefix('mimic_') for n in site_names)}"
+        )
+    if len(groups) < 3:
+        raise MotionFormatError(
+            f"only {len(groups)} of {body.info.name!r}'s mimic sites are mapped; IK needs at least 3"
+        )
+    return markers.combine(groups)
+
+
+def resample_markers(markers: MarkerSet, fps: float) -> MarkerSet:
+    """Linear interpolation of positions; rotations interpolated and re-orthonormalized."""
+    if abs(fps - markers.fps) < 1e-9:
+        return markers
+    n = max(2, int(np.floor((markers.num_frames - 1) * fps / markers.fps)) + 1)
+    t = np.arange(n) * markers.fps / fps
+    i0 = np.minimum(np.floor(t).astype(int), markers.num_frames - 2)
+    w = (t - i0)[:, None, None]
+    pos = (1 - w) * markers.positions[i0] + w * markers.positions[i0 + 1]
+    rot = None
+    if markers.rotations is not None:
+        blend = (1 - w[..., None]) * markers.rotations[i0] + w[..., None] * markers.rotations[i0 + 1]
+        u, _, vt = np.linalg.svd(blend)
+        rot = u @ vt
+    return MarkerSet(fps, list(markers.names), pos, rot, markers.source, dict(markers.metadata))
+
+
+class Retargeter:
+    """IK for one body; reusable across clips (the model and tasks are built once)."""
+
+    def __init__(self, body: Body, cfg: RetargetConfig | None = None):
+        self.body = body
+        self.cfg = cfg or RetargetConfig()
+        self.model = body.model
+        self.has_feet = body.free_root and all(
+            mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, names[0]) >= 0 for names in FOOT_BODIES.values()
+        )
+        # Bodies with feet get heel/toe sites on the soles, the contact points the skate fix pins.
+        if self.has_feet:
+            ik_model, soles = sole_site_model(body)
+            self.sole_sites = [n for names in soles.values() for n in names]
+        else:
+            ik_model, self.sole_sites = copy.deepcopy(body.model), []
+        # Coupled joints are set by their couplings; their declared ranges are not limits for IK.
+        dependent = sorted(set(range(ik_model.njnt)) - set(independent_joints(ik_model)))
+        ik_model.jnt_limited[dependent] = 0
+        self.ik_model = ik_model
+        self.configuration = mink.Configuration(ik_model)
+        self.site_names = [n for n, _ in body.info.mimic_sites]
+        self.site_ids = body.mimic_site_ids
+        self.limits = [mink.ConfigurationLimit(ik_model)] if self.cfg.joint_limits else []
+        self.equality = (
+            mink.EqualityConstraintTask(ik_model, cost=100.0)
+            if self.cfg.equality_constraints and ik_model.neq
+            else None
+        )
+        self.couplings = JointCouplings(ik_model)
+        self.posture = mink.PostureTask(ik_model, cost=self.cfg.posture_cost)
+        self.posture.set_target(ik_model.qpos0)
+        self.damping = mink.DampingTask(ik_model, cost=self.cfg.smoothing_cost)
+        self.fps = self.cfg.fps or 1.0 / (body.model.opt.timestep * body.control_substeps)
+        self.forward_axis = np.asarray(body.info.forward_axis, dtype=np.float64)
+
+    # --- IK ------------------------------------------------------------------------------
+    def _frame_tasks(self, names: list[str], weights: np.ndarray, with_rotation: bool) -> list[mink.FrameTask]:
+        ori = self.cfg.orientation_cost if with_rotation else 0.0
+        return [
+            mink.FrameTask(n, "site", position_cost=self.cfg.position_cost * w, orientation_cost=ori * w)
+            for n, w in zip(names, weights, strict=True)
+        ]
+
+    def _solve_frame(self, tasks, pos, rot, iterations: int, smooth: bool) -> None:
+        for k, task in enumerate(tasks):
+            R = mink.SO3.from_matrix(rot[k]) if rot is not None else mink.SO3.identity()
+            task.set_target(mink.SE3.from_rotation_and_translation(R, pos[k]))
+        active = list(tasks) + [self.posture]
+        if smooth:
+            active.append(self.damping)
+        if self.equality is not None:
+            active.append(self.equality)
+        q = self.configuration.q
+        for _ in range(iterations):
+            v = mink.solve_ik(self.configuration, active, 1.0, "daqp", damping=1e-4, limits=self.limits)
+            q_new = q.copy()
+            mujoco.mj_integratePos(self.ik_model, q_new, v, 1.0)
+            if self.equality is not None:
+                self.couplings.apply(q_new)
+            if self.cfg.joint_limits:  # the QP keeps steps inside limits up to round-off; clip that
+                q_new = self._clip_limits(q_new)
+            step = np.abs(v).max()
+            self.configuration.update(q_new)
+            q = q_new
+            if step < self.cfg.tolerance:
+                break
+
+    def _clip_limits(self, q: np.ndarray) -> np.ndarray:
+        m = self.ik_model
+        for j in np.flatnonzero(m.jnt_limited):
+            if int(m.jnt_type[j]) in SCALAR_JOINTS:
+                a = m.jnt_qposadr[j]
+                q[a] = np.clip(q[a], *m.jnt_range[j])
+        return q
+
+    def _initial_pose(self, names: list[str], pos: np.ndarray) -> np.ndarray:
+        """qpos0 moved to the target pelvis and turned to face the targets' heading (from the
+        hips, else the shoulders), so the first solve starts in the right basin."""
+        q = self.ik_model.qpos0.copy()
+        if not self.body.free_root:
+            return q
+        data = mujoco.MjData(self.ik_model)
+        mujoco.mj_kinematics(self.ik_model, data)
+        for left, right in (("mimic_hip_l", "mimic_hip_r"), ("mimic_shoulder_l", "mimic_shoulder_r")):
+            if left in names and right in names and left in self.site_names:
+                src = pos[names.index(left)] - pos[names.index(right)]
+                mdl = (
+                    data.site_xpos[self.site_ids[self.site_names.index(left)]]
+                    - data.site_xpos[self.site_ids[self.site_names.index(right)]]
+                )
+                yaw = np.arctan2(src[1], src[0]) - np.arctan2(mdl[1], mdl[0])
+                mujoco.mju_mulQuat(q[3:7], np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]), q[3:7].copy())
+                break
+        if "mimic_pelvis" in names:
+            q[:3] = pos[names.index("mimic_pelvis")]
+        return q
+
+    def solve(
+        self,
+        targets: MarkerSet,
+        weights: np.ndarray | None = None,
+        init: np.ndarray | None = None,
+        start_frame: int | None = None,
+    ) -> np.ndarray:
+        """(T, nq) poses tracking `targets` (named by mimic sites), warm-started frame to frame
+        forwards from `start_frame` (the calibration frame) and then backwards from it. With
+        `init`, each frame starts from `init[t]` instead (a second, refining pass)."""
+        c = self.cfg.calibration_frame if start_frame is None else start_frame
+        names = targets.names
+        weights = np.ones(len(names)) if weights is None else weights
+        with_rot = targets.rotations is not None and self.cfg.orientation_cost > 0
+        tasks = self._frame_tasks(names, weights if weights.ndim == 1 else weights[0], with_rot)
+        T = targets.num_frames
+        out = np.empty((T, self.model.nq))
+        for t in list(range(c, T)) + list(range(c - 1, -1, -1)):
+            if t == c:
+                start = init[t] if init is not None else self._initial_pose(names, targets.positions[t])
+                self.configuration.update(start)
+                iters, smooth = self.cfg.calibration_iterations, False
+            else:
+                if t == c - 1:  # turning back: continue from the calibration frame
+                    self.configuration.update(out[c])
+                if init is not None:
+                    self.configuration.update(init[t])
+                iters, smooth = self.cfg.iterations, True
+            if weights.ndim == 2:
+                for task, w in zip(tasks, weights[t], strict=True):
+                    task.set_position_cost(self.cfg.position_cost * w)
+            rot = targets.rotations[t] if with_rot else None
+            self._solve_frame(tasks, targets.positions[t], rot, iters, smooth)
+            out[t] = self.configuration.q
+        return out
+
+    # --- calibration ---------------------------------------------------------------------
+    def fit_scale(self, targets: MarkerSet) -> float:
+        data = mujoco.MjData(self.model)
+        mujoco.mj_kinematics(self.model, data)
+        model_len = source_len = 0.0
+        for a, b in SCALE_SEGMENTS:
+            na, nb = f"mimic_{a}", f"mimic_{b}"
+            if na in targets.names and nb in targets.names:
+                ia, ib = self.site_names.index(na), self.site_names.index(nb)
+                model_len += np.linalg.norm(data.site_xpos[self.site_ids[ia]] - data.site_xpos[self.site_ids[ib]])
+                seg = targets.positions[:, targets.index(na)] - targets.positions[:, targets.index(nb)]
+                source_len += float(np.median(np.linalg.norm(seg, axis=1)))
+        if source_len <= 0:
+            return 1.0
+        return model_len / source_len
+
+    def calibrate(self, targets: MarkerSet) -> tuple[MarkerSet, Calibration]:
+        """Scale the targets to the body, then fit per-site offsets on the calibration frame:
+        what the body's sites cannot reach there is a systematic difference of skeletons."""
+        names = targets.names
+        scale = self.fit_scale(targets) if self.cfg.fit_scale else 1.0
+        scaled = MarkerSet(
+            targets.fps, names, targets.positions * scale, targets.rotations, targets.source, targets.metadata
+        )
+        offsets = np.zeros((len(names), 3))
+        rot_offsets = None
+        if self.cfg.fit_offsets:
+            c = self.cfg.calibration_frame
+            # Positions only: rotation offsets are measured against this solve.
+            one = MarkerSet(targets.fps, names, scaled.positions[[c, c]], None, targets.source)
+            q = self.solve(one, start_frame=0)[0]
+            ids = [self.site_ids[self.site_names.index(n)] for n in names]
+            pos, mat = site_poses(self.model, q[None], np.array(ids))
+            H = self._marker_heading(one)[0]
+            offsets = (pos[0] - scaled.positions[c]) @ H  # world -> heading frame
+            if targets.rotations is not None and targets.metadata.get("frame") != SITE_FRAMES:
+                # Source segment frames differ from the body's site frames by a fixed rotation.
+                rot_offsets = np.swapaxes(targets.rotations[c], -1, -2) @ mat[0]
+        return self._apply_offsets(scaled, offsets, rot_offsets), Calibration(scale, offsets, rot_offsets)
+
+    def _apply_offsets(self, targets: MarkerSet, offsets: np.ndarray, rot_offsets: np.ndarray | None) -> MarkerSet:
+        pos = targets.positions + np.einsum("tij,sj->tsi", self._marker_heading(targets), offsets)
+        rot = targets.rotations @ rot_offsets if rot_offsets is not None else targets.rotations
+        return MarkerSet(targets.fps, targets.names, pos, rot, targets.source, targets.metadata)
+
+    def _marker_heading(self, targets: MarkerSet) -> np.ndarray:
+        """(T, 3, 3) yaw rotations of the subject, from its left-right hip (else shoulder) line;
+        site offsets live in this frame so that they turn with the subject."""
+        T = targets.num_frames
+        left0 = np.cross(np.array([0.0, 0.0, 1.0]), self.forward_axis)  # the body's left at qpos0
+        for left, right in (("mimic_hip_l", "mimic_hip_r"), ("mimic_shoulder_l", "mimic_shoulder_r")):
+            if left in targets.names and right in targets.names:
+                lateral = targets.positions[:, targets.index(left)] - targets.positions[:, targets.index(right)]
+                yaw = np.arctan2(lateral[:, 1], lateral[:, 0]) - np.arctan2(left0[1], left0[0])
+                c, s = np.cos(yaw), np.sin(yaw)
+                H = np.zeros((T, 3, 3))
+                H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1], H[:, 2, 2] = c, -s, s, c, 1.0
+                return H
+        return np.broadcast_to(np.eye(3), (T, 3, 3))
+
+    # --- contact post-processing ----------------------------------------------------------
+    def sole_positions(self, qpos: np.ndarray) -> np.ndarray:
+        """(T, P, 3) world positions of the heel/toe sole points along `qpos`."""
+        ids = [mujoco.mj_name2id(self.ik_model, mujoco.mjtObj.mjOBJ_SITE, n) for n in self.sole_sites]
+        return site_poses(self.ik_model, qpos, np.array(ids))[0]
+
+    def pin_contacts(self, targets: MarkerSet, qpos: np.ndarray) -> tuple[MarkerSet, np.ndarray]:
+        """Targets extended by the sole points: a point that is low and slow for a few frames is in
+        contact, and is held at its mean floor position over that contact; per-frame weights switch
+        each pin on only during its contacts."""
+        soles = self.sole_positions(qpos)
+        T, P = soles.shape[:2]
+        speed = np.zeros((T, P))
+        speed[1:] = np.linalg.norm(np.diff(soles[..., :2], axis=0), axis=-1) * self.fps
+        speed[0] = speed[1]
+        contact = (soles[..., 2] < self.cfg.contact_height) & (speed < self.cfg.contact_speed)
+        pins = soles.copy()
+        pins[..., 2] = 0.0
+        weights = np.zeros((T, P))
+        for k in range(P):
+            for a, b in _segments(contact[:, k]):
+                if b - a >= 3:
+                    pins[a:b, k, :2] = soles[a:b, k, :2].mean(axis=0)
+                    weights[a:b, k] = self.cfg.contact_cost
+        names = list(targets.names) + self.sole_sites
+        pos = np.concatenate([targets.positions, pins], axis=1)
+        rot = None
+        if targets.rotations is not None:
+            rot = np.concatenate([targets.rotations, np.broadcast_to(np.eye(3), (T, P, 3, 3))], axis=1)
+        all_weights = np.concatenate([np.ones((T, len(targets.names))), weights], axis=1)
+        return MarkerSet(targets.fps, names, pos, rot, targets.source, targets.metadata), all_weights
+
+    def fix_ground(self, qpos: np.ndarray) -> np.ndarray:
+        """Move the root vertically: the lower foot touches z = 0 in stance, no foot goes below."""
+        heights = foot_heights(self.model, qpos).min(axis=1)  # lowest point of either foot
+        speed = np.zeros_like(heights)
+        speed[1:] = np.linalg.norm(np.diff(qpos[:, :2], axis=0), axis=1) * self.fps
+        support = heights < np.percentile(heights, 20) + self.cfg.stance_height
+        dz = np.where(support, -heights, np.nan)
+        t = np.arange(len(dz))
+        ok = np.isfinite(dz)
+        dz = np.interp(t, t[ok], dz[ok]) if ok.any() else -heights
+        dz = _smooth(dz, 2.0)
+        dz = np.maximum(dz, -heights)  # never through the floor
+        out = qpos.copy()
+        out[:, 2] += dz
+        return out
+
+    # --- the pipeline ------------------------------------------------------------------------
+    def retarget(self, markers: MarkerSet, site_map: SiteMap | None = None, name: str = "") -> Motion:
+        """A Motion for this body from source `markers` (already named by mimic site when
+        `site_map` is None), with calibration and quality in its metadata."""
+        sites = map_to_sites(markers, self.body, site_map) if site_map is not None else markers
+        sites = resample_markers(sites, self.fps)
+        if not 0 <= self.cfg.calibration_frame < sites.num_frames:
+            raise MotionFormatError(
+                f"calibration frame {self.cfg.calibration_frame} is outside the clip's {sites.num_frames} frames "
+                f"(at {self.fps:g} fps)"
+            )
+        targets, calib = self.calibrate(sites)
+        qpos = self.solve(targets)
+        if self.has_feet and self.cfg.fix_ground:
+            qpos = self.fix_ground(qpos)
+        if self.has_feet and self.cfg.fix_skate:
+            pinned, weights = self.pin_contacts(targets, qpos)
+            qpos = self.solve(pinned, weights, init=qpos)
+            if self.cfg.fix_ground:
+                qpos = self.fix_ground(qpos)
+        return self.make_motion(qpos, targets, name, calib, markers)
+
+    def make_motion(self, qpos, targets: MarkerSet, name: str, calib: Calibration, source: MarkerSet) -> Motion:
+        model = self.model
+        qvel = finite_difference_qvel(model, qpos, self.fps)
+        site_pos, _ = site_poses(model, qpos, self.site_ids)
+        quality = retarget_quality(
+            model,
+            qpos,
+            self.fps,
+            site_pos,
+            targets,
+            self.site_names,
+            QualityThresholds(),
+            self.has_feet,
+            self.forward_axis,
+        )
+        metadata = {
+            "name": name,
+            "source": source.source,
+            "source_format": source.metadata.get("format", ""),
+            "source_fps": source.fps,
+            "retarget": {k: v for k, v in asdict(self.cfg).items()},
+            "calibration": calib.as_dict(),
+            "quality": quality.as_dict(),
+        }
+        return Motion(
+            fps=self.fps,
+            qpos=qpos,
+            qvel=qvel,
+            joint_names=self.body.joint_names,
+            body=self.body.info.name,
+            site_names=list(self.site_names),
+            site_pos=site_pos,
+            metadata=metadata,
+        )
+
+
+def _segments(flags: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) runs of True."""
+    padded = np.concatenate([[False], flags, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(int)))
+    return list(zip(edges[::2], edges[1::2], strict=True))
+
+
+def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+    radius = int(3 * sigma)
+    k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    k /= k.sum()
+    return np.convolve(np.pad(x, radius, mode="edge"), k, mode="valid")

@@ -1,0 +1,77 @@
+"""`biomimic retarget` at dataset scale: workers, summary, library, and a cache that survives a kill."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from biomimic.motion import Motion
+from biomimic.motion.dataset import DatasetConfig, retarget_dataset
+from biomimic.motion.synthetic import write_clips
+
+
+def _cli(*args) -> list[str]:
+    return [sys.executable, "-c", "import sys; from biomimic.cli import main; sys.exit(main())", *args]
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("clips")
+    write_clips(root / "walks", "legs22", 18, seconds=0.6, fps=100.0, seed=0)
+    write_clips(root / "random", "legs22", 2, seconds=0.6, fps=100.0, seed=100, kind="random")
+    (root / "broken").mkdir()
+    (root / "broken" / "junk.c3d").write_bytes(b"\x00" * 64)
+    return root
+
+
+def test_retarget_cli_survives_a_kill_and_finishes_without_redoing_work(clips, tmp_path):
+    out = tmp_path / "lib"
+    cmd = _cli("retarget", str(clips), "--out", str(out), "--workers", "2")
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    cache = out / ".cache"
+    deadline = time.time() + 240
+    while time.time() < deadline and len(list(cache.rglob("*.json"))) < 5:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the whole job, workers included
+    proc.wait()
+    done_before = {p: p.stat().st_mtime_ns for p in out.rglob("*.npz")}
+    recorded = {p.relative_to(cache).with_suffix("").as_posix() for p in cache.rglob("*.json")}
+    assert 5 <= len(recorded) < 21, "the kill should land mid-run"
+
+    result = subprocess.run(
+        _cli("retarget", str(clips), "--out", str(out), "--workers", "2"), capture_output=True, text=True
+    )
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    rows = {r["clip"]: r for r in summary["rows"]}
+    assert len(rows) == 21
+    assert {c for c, r in rows.items() if r["status"] == "cached"} == recorded
+    assert summary["error"] == 1 and "not a readable C3D" in rows["broken/junk"]["error"]
+    for path, mtime in done_before.items():  # cached clips were not written again
+        if path.relative_to(out).with_suffix("").as_posix() in recorded:
+            assert path.stat().st_mtime_ns == mtime
+    # Every convertible clip is a valid Motion; the sliding random clips are flagged and left out.
+    for row in rows.values():
+        if row["status"] != "error":
+            Motion.load(out / row["file"])
+    assert rows["random/random_0100"]["flagged"] and "foot_skate" in rows["random/random_0100"]["reasons"]
+    listed = (out / "train.txt").read_text().split() + (out / "test.txt").read_text().split()
+    assert len(listed) == 18 and not any(name.startswith("random") for name in listed)
+    assert "walks/walk_0000" in result.stdout and "1 failed" in result.stdout
+
+
+def test_changed_settings_redo_clips(tmp_path):
+    src = tmp_path / "src"
+    write_clips(src, "legs22", 2, seconds=0.3, fps=100.0)
+    out = tmp_path / "out"
+    cfg = DatasetConfig(workers=1)
+    first = retarget_dataset(src, out, cfg, progress=False)
+    assert [r["status"] for r in first] == ["done", "done"]
+    assert [r["status"] for r in retarget_dataset(src, out, cfg, progress=False)] == ["cached", "cached"]
+    cfg.retarget.smoothing_cost = 0.1
+    assert [r["status"] for r in retarget_dataset(src, out, cfg, progress=False)] == ["done", "done"]

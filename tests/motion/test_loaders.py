@@ -1,0 +1,282 @@
+"""Each loader on files the tests write themselves, with known answers, and malformed files."""
+
+import numpy as np
+import pytest
+
+from biomimic.errors import MotionFormatError
+from biomimic.motion.bvh import load_bvh
+from biomimic.motion.c3d import load_c3d
+from biomimic.motion.joint_angles import load_angle_csv, load_opensim
+from biomimic.motion.markers import MarkerSet
+from biomimic.motion.smpl import MODEL_PATH_ENV, SMPLH_JOINTS, SMPLX_JOINTS, load_amass, load_smpl_model, load_smplx
+from biomimic.motion.synthetic import write_c3d, write_smpl_like_model
+
+
+@pytest.fixture(scope="module")
+def smplh_model(tmp_path_factory):
+    return write_smpl_like_model(tmp_path_factory.mktemp("smpl") / "smplh" / "male" / "model.npz", "SMPLH")
+
+
+@pytest.fixture(scope="module")
+def smplx_model(tmp_path_factory):
+    return write_smpl_like_model(tmp_path_factory.mktemp("smplx") / "SMPLX_NEUTRAL.npz", "SMPLX")
+
+
+def _amass(path, T=5, poses=None, **extra):
+    data = {
+        "poses": np.zeros((T, 156)) if poses is None else poses,
+        "trans": np.tile([0.1, 0.2, 0.9], (T, 1)),
+        "betas": np.zeros(16),
+        "gender": np.array("male"),
+        "mocap_framerate": np.array(120.0),
+    }
+    data.update(extra)
+    np.savez(path, **data)
+    return path
+
+
+def _vec(name):
+    return SMPLH_JOINTS.index(name)
+
+
+def test_amass_rest_pose_puts_joints_at_the_regressed_rest_plus_translation(tmp_path, smplh_model):
+    model = load_smpl_model(smplh_model)
+    markers = load_amass(_amass(tmp_path / "clip.npz"), model_path=str(smplh_model.parents[1]))
+    assert markers.names == SMPLH_JOINTS and markers.fps == 120.0
+    rest = model.rest_joints(np.zeros(16))
+    expected = rest - rest[0] + rest[0] + np.array([0.1, 0.2, 0.9])
+    np.testing.assert_allclose(markers.positions[0], expected, atol=1e-12)
+    np.testing.assert_allclose(markers.rotations[0], np.broadcast_to(np.eye(3), (52, 3, 3)), atol=1e-12)
+
+
+def test_amass_knee_rotation_moves_the_ankle_about_the_knee(tmp_path, smplh_model):
+    poses = np.zeros((3, 156))
+    poses[:, 3 * _vec("left_knee")] = np.pi / 2  # 90 deg about x
+    markers = load_amass(_amass(tmp_path / "bent.npz", T=3, poses=poses), model_path=str(smplh_model))
+    rest = load_smpl_model(smplh_model).rest_joints(np.zeros(16))
+    knee, ankle = _vec("left_knee"), _vec("left_ankle")
+    d = rest[ankle] - rest[knee]
+    Rx = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])
+    np.testing.assert_allclose(markers.positions[0, ankle] - markers.positions[0, knee], Rx @ d, atol=1e-12)
+    # The other leg is untouched.
+    r = _vec("right_ankle")
+    np.testing.assert_allclose(markers.positions[0, r], rest[r] + [0.1, 0.2, 0.9], atol=1e-12)
+
+
+def test_betas_change_segment_lengths(tmp_path, smplh_model):
+    betas = np.zeros(16)
+    betas[0] = 1.0  # the generated model's first shape direction stretches height by 5 %
+    a = load_amass(_amass(tmp_path / "a.npz"), model_path=str(smplh_model))
+    b = load_amass(_amass(tmp_path / "b.npz", betas=betas), model_path=str(smplh_model))
+    knee, ankle = _vec("left_knee"), _vec("left_ankle")
+    la = np.linalg.norm(a.positions[0, ankle] - a.positions[0, knee])
+    lb = np.linalg.norm(b.positions[0, ankle] - b.positions[0, knee])
+    assert lb > la * 1.02
+
+
+def test_y_up_source_is_turned_z_up(tmp_path, smplh_model):
+    z = load_amass(_amass(tmp_path / "z.npz"), model_path=str(smplh_model), up_axis="z")
+    y = load_amass(_amass(tmp_path / "y.npz"), model_path=str(smplh_model), up_axis="y")
+    head, pelvis = _vec("head"), _vec("pelvis")
+    # In the model's own frame the head is above the pelvis along +y; turned z-up it is along +z.
+    assert (z.positions[0, head] - z.positions[0, pelvis])[1] > 0.5
+    assert (y.positions[0, head] - y.positions[0, pelvis])[2] > 0.5
+
+
+def test_smpl_files_without_a_model_name_the_setting(tmp_path, monkeypatch):
+    monkeypatch.delenv(MODEL_PATH_ENV, raising=False)
+    with pytest.raises(MotionFormatError, match=MODEL_PATH_ENV):
+        load_amass(_amass(tmp_path / "clip.npz"))
+    with pytest.raises(MotionFormatError, match="gender 'male'"):
+        load_amass(_amass(tmp_path / "clip.npz"), model_path=str(tmp_path))
+
+
+def test_malformed_amass_files_name_the_field(tmp_path, smplh_model):
+    bad = np.zeros((4, 156))
+    bad[2, 7] = np.nan
+    with pytest.raises(MotionFormatError, match="'poses' has NaN.*frame 2"):
+        load_amass(_amass(tmp_path / "nan.npz", T=4, poses=bad), model_path=str(smplh_model))
+    with pytest.raises(MotionFormatError, match="'trans' has 3"):
+        _amass(tmp_path / "short.npz", T=4)
+        data = dict(np.load(tmp_path / "short.npz"))
+        data["trans"] = data["trans"][:3]
+        np.savez(tmp_path / "short.npz", **data)
+        load_amass(tmp_path / "short.npz", model_path=str(smplh_model))
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(MotionFormatError, match="not a readable"):
+        load_amass(tmp_path / "junk.npz", model_path=str(smplh_model))
+
+
+def test_smplx_parameters(tmp_path, smplx_model):
+    T = 4
+    pose_body = np.zeros((T, 63))
+    pose_body[:, 3 * (SMPLX_JOINTS.index("right_elbow") - 1) + 1] = 0.5  # about y
+    path = tmp_path / "x.npz"
+    np.savez(
+        path,
+        root_orient=np.zeros((T, 3)),
+        pose_body=pose_body,
+        pose_hand=np.zeros((T, 90)),
+        trans=np.zeros((T, 3)),
+        betas=np.zeros(10),
+        mocap_frame_rate=np.array(30.0),
+    )
+    markers = load_smplx(path, model_path=str(smplx_model))
+    assert markers.names == SMPLX_JOINTS and markers.num_frames == T and markers.fps == 30.0
+    e, w = SMPLX_JOINTS.index("right_elbow"), SMPLX_JOINTS.index("right_wrist")
+    rest = load_smpl_model(smplx_model).rest_joints(np.zeros(10))
+    c, s = np.cos(0.5), np.sin(0.5)
+    Ry = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    np.testing.assert_allclose(markers.positions[1, w] - markers.positions[1, e], Ry @ (rest[w] - rest[e]), atol=1e-12)
+    np.savez(tmp_path / "bad.npz", root_orient=np.zeros((T, 3)), pose_body=np.zeros((T, 60)), trans=np.zeros((T, 3)))
+    with pytest.raises(MotionFormatError, match=r"'pose_body' must have shape \(frames, 63\)"):
+        load_smplx(tmp_path / "bad.npz", model_path=str(smplx_model))
+
+
+BVH = """HIERARCHY
+ROOT Hips
+{{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition {order}
+  JOINT Thigh
+  {{
+    OFFSET 0 -40 0
+    CHANNELS 3 {order}
+    End Site
+    {{
+      OFFSET 0 -40 0
+    }}
+  }}
+}}
+MOTION
+Frames: 2
+Frame Time: 0.02
+{frames}
+"""
+
+
+def _bvh(path, order="Zrotation Xrotation Yrotation", frames=None):
+    frames = frames or ["0 90 0 0 0 0 0 0 0", "10 90 0 90 0 0 30 0 0"]
+    path.write_text(BVH.format(order=order, frames="\n".join(frames)))
+    return path
+
+
+def test_bvh_positions_units_and_up_axis(tmp_path):
+    m = load_bvh(_bvh(tmp_path / "a.bvh"), unit="cm", up_axis="y")
+    assert m.names == ["Hips", "Thigh", "Thigh_end"] and m.fps == pytest.approx(50.0)
+    # Frame 0: hips 90 cm up (y up -> z up), thigh 40 cm below, its end 40 cm further.
+    np.testing.assert_allclose(m.positions[0], [[0, 0, 0.9], [0, 0, 0.5], [0, 0, 0.1]], atol=1e-12)
+    # Frame 1: hips turned 90 deg about the source z axis (first channel), then the thigh 30 deg
+    # about its own z; the down-pointing leg swings in the x-y plane of the source.
+    leg = m.positions[1, 2] - m.positions[1, 1]
+    angle = np.deg2rad(120.0)
+    src = np.array([0.4 * np.sin(angle), -0.4 * np.cos(angle), 0.0])  # Rz(120) @ (0, -0.4, 0)
+    np.testing.assert_allclose(leg, [src[0], -src[2], src[1]], atol=1e-12)
+
+
+def test_bvh_channel_order_is_honoured(tmp_path):
+    frames = ["0 0 0 0 0 0 0 0 0", "0 0 0 0 0 0 90 90 0"]
+    zxy = load_bvh(_bvh(tmp_path / "zxy.bvh", "Zrotation Xrotation Yrotation", frames), unit="m", up_axis="z")
+    xzy = load_bvh(_bvh(tmp_path / "xzy.bvh", "Xrotation Zrotation Yrotation", frames), unit="m", up_axis="z")
+    Rz = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    Rx = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])
+    down = np.array([0, -40, 0])
+    # ZXY: the first channel (value 90) is the z rotation, the second the x rotation.
+    np.testing.assert_allclose(zxy.positions[1, 2] - zxy.positions[1, 1], Rz @ Rx @ down, atol=1e-9)
+    np.testing.assert_allclose(xzy.positions[1, 2] - xzy.positions[1, 1], Rx @ Rz @ down, atol=1e-9)
+
+
+def test_malformed_bvh_files(tmp_path):
+    with pytest.raises(MotionFormatError, match="unknown channel 'Wrotation'"):
+        load_bvh(_bvh(tmp_path / "c.bvh", order="Zrotation Wrotation Yrotation"))
+    with pytest.raises(MotionFormatError, match=r"header says 2 frames of 9 channels, the data holds 1\.89"):
+        load_bvh(_bvh(tmp_path / "n.bvh", frames=["0 0 0 0 0 0 0 0 0", "0 0 0 0 0 0 0 0"]))
+    with pytest.raises(MotionFormatError, match="frame 1, channel 4: 'abc' is not a number"):
+        load_bvh(_bvh(tmp_path / "v.bvh", frames=["0 0 0 0 0 0 0 0 0", "0 0 0 0 abc 0 0 0 0"]))
+    (tmp_path / "h.bvh").write_text("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0\n")
+    with pytest.raises(MotionFormatError, match="expected a number for OFFSET of Hips"):
+        load_bvh(tmp_path / "h.bvh")
+
+
+def test_c3d_round_trip_units_and_gaps(tmp_path):
+    rng = np.random.default_rng(0)
+    pos = rng.uniform(-1, 1, size=(6, 3, 3))
+    pos[2:4, 1] = np.nan  # marker B lost for two frames
+    written = MarkerSet(200.0, ["A", "B", "C"], pos)
+    m = load_c3d(write_c3d(written, tmp_path / "trial.c3d", unit="mm"))
+    assert m.names == ["A", "B", "C"] and m.fps == 200.0 and m.metadata["file_unit"] == "mm"
+    np.testing.assert_allclose(m.positions[:, 0], pos[:, 0], atol=1e-5)  # stored as float32 mm
+    assert np.isnan(m.positions[2:4, 1]).all()
+    filled = m.combine({"knee": ["B"], "mid": ["A", "C"]})
+    np.testing.assert_allclose(filled.positions[2, 0], pos[1, 1] + (pos[4, 1] - pos[1, 1]) / 3, atol=1e-5)
+    np.testing.assert_allclose(filled.positions[:, 1], 0.5 * (pos[:, 0] + pos[:, 2]), atol=1e-5)
+    with pytest.raises(MotionFormatError, match="no point named 'RKNE'"):
+        m.combine({"knee_r": ["RKNE"]})
+    (tmp_path / "bad.c3d").write_bytes(b"\x00" * 100)
+    with pytest.raises(MotionFormatError, match="not a readable C3D"):
+        load_c3d(tmp_path / "bad.c3d")
+
+
+MOT = """Coordinates
+version=1
+nRows=3
+nColumns=6
+inDegrees={deg}
+endheader
+time\tpelvis_tx\tpelvis_ty\tpelvis_tz\thip_flexion_r\tknee_angle_r\tlumbar_extension
+0.00\t0.0\t0.95\t0.0\t{a}\t{k}\t5
+0.01\t0.01\t0.95\t0.0\t{a}\t{k}\t5
+0.02\t0.02\t0.95\t0.0\t{a}\t{k}\t5
+"""
+
+
+def test_opensim_mot_degrees_signs_and_root(tmp_path, legs22):
+    import mujoco
+
+    path = tmp_path / "ik.mot"
+    path.write_text(MOT.format(deg="yes", a="30", k="45"))
+    with pytest.warns(UserWarning, match="lumbar_extension"):
+        motion = load_opensim(path, legs22)
+    model = legs22.model
+    adr = lambda j: model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]  # noqa: E731
+    assert motion.fps == pytest.approx(100.0)
+    np.testing.assert_allclose(motion.qpos[:, adr("hip_flexion_r")], np.deg2rad(30))
+    np.testing.assert_allclose(motion.qpos[:, adr("knee_angle_r")], -np.deg2rad(45))  # legs22: knee flexion negative
+    # OpenSim x forward, y up -> the body's forward axis (-y) and z up.
+    np.testing.assert_allclose(motion.qpos[2, :3], [0.0, -0.02, 0.95], atol=1e-12)
+    assert motion.metadata["dropped_columns"] == ["lumbar_extension"]
+    path.write_text(MOT.format(deg="no", a="0.5", k="0.7"))
+    with pytest.warns(UserWarning):
+        np.testing.assert_allclose(load_opensim(path, legs22).qpos[0, adr("hip_flexion_r")], 0.5)
+    with pytest.raises(MotionFormatError, match="lumbar_extension"):
+        load_opensim(path, legs22, strict=True)
+
+
+def test_malformed_opensim_and_csv(tmp_path, legs22):
+    p = tmp_path / "x.mot"
+    p.write_text(MOT.format(deg="yes", a="30", k="45").replace("inDegrees=yes\n", ""))
+    with pytest.raises(MotionFormatError, match="inDegrees"):
+        load_opensim(p, legs22)
+    p.write_text(MOT.format(deg="yes", a="30", k="4x5"))
+    with pytest.raises(MotionFormatError, match="line 8, column 'knee_angle_r': '4x5' is not a number"):
+        load_opensim(p, legs22)
+    c = tmp_path / "a.csv"
+    c.write_text("time,hip_flexion_r,knee_angel_r\n0,10,20\n0.01,11,21\n")
+    with pytest.raises(MotionFormatError, match="knee_angel_r"):
+        load_angle_csv(c, legs22)
+    c.write_text("time,hip_flexion_r\n0,10\n0.01\n")
+    with pytest.raises(MotionFormatError, match="line 3 has 1 values"):
+        load_angle_csv(c, legs22)
+
+
+def test_csv_joint_angles_in_radians_without_time(tmp_path, legs22):
+    import mujoco
+
+    c = tmp_path / "b.csv"
+    c.write_text("hip_flexion_l,ankle_angle_l\n0.1,0.2\n0.2,0.1\n0.3,0.0\n")
+    with pytest.raises(MotionFormatError, match="--fps"):
+        load_angle_csv(c, legs22, angle_unit="rad")
+    m = load_angle_csv(c, legs22, angle_unit="rad", fps=50)
+    j = mujoco.mj_name2id(legs22.model, mujoco.mjtObj.mjOBJ_JOINT, "hip_flexion_l")
+    np.testing.assert_allclose(m.qpos[:, legs22.model.jnt_qposadr[j]], [0.1, 0.2, 0.3])
+    np.testing.assert_allclose(m.qvel[1, legs22.model.jnt_dofadr[j]], 5.0)  # 0.1 rad per 1/50 s

@@ -1,0 +1,131 @@
+"""Retargeting: round trips for every body, calibration, contact fixes, quality metrics, ablation."""
+
+import numpy as np
+import pytest
+
+from biomimic.bodies import BODIES, load_body
+from biomimic.errors import MotionFormatError
+from biomimic.motion.ablation import AblationConfig, run_ablation
+from biomimic.motion.markers import MarkerSet
+from biomimic.motion.quality import QualityThresholds, joint_limit_violation_rate, tendon_jump_rate
+from biomimic.motion.retarget import RetargetConfig, Retargeter
+from biomimic.motion.synthetic import random_motion, site_markers
+
+
+def _site_rmse(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=-1))))
+
+
+@pytest.mark.parametrize("name", list(BODIES))
+def test_round_trip_of_a_body_motion(name):
+    """Sites of a motion the body made itself retarget back within 1 cm, inside joint limits.
+    Random joint motions of a standing body slide its feet (nothing keeps them planted), so the
+    skate fix, which would rightly change that, is off here; the walk test below keeps it on."""
+    body = load_body(name)
+    seconds = 0.5 if name == "myofullbody" else 1.0
+    motion = random_motion(body, seconds=seconds, fps=100.0, seed=3)
+    out = Retargeter(body, RetargetConfig(fix_skate=False)).retarget(site_markers(body, motion))
+    q = out.metadata["quality"]
+    assert out.num_frames == motion.num_frames and out.fps == 100.0
+    assert _site_rmse(out.site_pos, motion.site_pos) < 0.01  # against the original sites
+    assert q["site_rmse_m"] < 0.01
+    assert q["joint_limit_violation_rate"] == 0.0
+    assert out.metadata["calibration"]["scale"] == pytest.approx(1.0, abs=0.01)
+
+
+@pytest.mark.parametrize("name", ["legs22", "myolegs"])
+def test_round_trip_of_the_bundled_walk_from_positions_only(name, tmp_path):
+    """The shipped walk, as C3D markers (positions only, mm): every site within 1 cm."""
+    from biomimic.motion.c3d import load_c3d
+    from biomimic.motion.library import load_motion
+    from biomimic.motion.synthetic import write_c3d
+
+    body = load_body(name)
+    walk = load_motion("walk", name)
+    walk = walk.resample(100.0, body.model)
+    short = type(walk)(100.0, walk.qpos[:120], walk.qvel[:120], walk.joint_names, walk.body)
+    markers = load_c3d(write_c3d(site_markers(body, short, with_rotations=False), tmp_path / "walk.c3d"))
+    out = Retargeter(body).retarget(markers)
+    q = out.metadata["quality"]
+    truth = site_markers(body, short).positions
+    assert _site_rmse(out.site_pos, truth) < 0.01
+    assert q["joint_limit_violation_rate"] == 0.0
+    assert q["max_penetration_m"] < 0.005 and q["foot_skate_m_s"] < 0.1
+
+
+def test_calibration_recovers_a_subject_scale():
+    body = load_body("legs22")
+    motion = random_motion(body, seconds=0.5, seed=1)
+    m = site_markers(body, motion, with_rotations=False)
+    small = MarkerSet(m.fps, m.names, 0.9 * m.positions, None, "small subject")
+    out = Retargeter(body).retarget(small)
+    assert out.metadata["calibration"]["scale"] == pytest.approx(1 / 0.9, rel=0.02)
+    assert out.metadata["quality"]["site_rmse_m"] < 0.01
+
+
+def test_ground_fix_lifts_a_sunken_clip_onto_the_floor():
+    body = load_body("legs22")
+    motion = random_motion(body, seconds=0.5, seed=2)
+    m = site_markers(body, motion, with_rotations=False)
+    sunk = MarkerSet(m.fps, m.names, m.positions - [0.0, 0.0, 0.05], None, "sunk 5 cm")
+    plain = Retargeter(body, RetargetConfig(fix_ground=False)).retarget(sunk).metadata["quality"]
+    fixed = Retargeter(body).retarget(sunk).metadata["quality"]
+    assert plain["max_penetration_m"] > 0.04
+    assert fixed["max_penetration_m"] < 0.002 and fixed["max_floating_m"] < 0.01
+
+
+def test_skate_fix_pins_a_sliding_stance_foot():
+    """Markers that wander 1 cm about (as soft-tissue artefacts do) make a planted foot slide;
+    pinning the sole points in contact removes most of it."""
+    from biomimic.motion.library import load_motion
+
+    body = load_body("legs22")
+    walk = load_motion("walk", "legs22").resample(100.0, body.model)
+    short = type(walk)(100.0, walk.qpos[:150], walk.qvel[:150], walk.joint_names, walk.body)
+    m = site_markers(body, short, with_rotations=False)
+    t = np.arange(m.num_frames)[:, None] / 100.0
+    phase = np.random.default_rng(0).uniform(0, 2 * np.pi, size=(2, len(m.names)))
+    drift = np.zeros_like(m.positions)
+    drift[..., 0] = 0.01 * np.sin(2 * np.pi * t + phase[0])
+    drift[..., 1] = 0.01 * np.sin(2 * np.pi * t + phase[1])
+    noisy = MarkerSet(m.fps, m.names, m.positions + drift, None, "wandering markers")
+    raw = Retargeter(body, RetargetConfig(fix_skate=False)).retarget(noisy).metadata["quality"]
+    pinned = Retargeter(body).retarget(noisy).metadata["quality"]
+    assert raw["foot_skate_m_s"] > 0.05
+    assert pinned["foot_skate_m_s"] < 0.3 * raw["foot_skate_m_s"]
+    assert pinned["site_rmse_m"] < raw["site_rmse_m"] + 0.005
+
+
+def test_quality_metrics_on_signals_with_known_answers(legs22):
+    import mujoco
+
+    model = legs22.model
+    q = np.tile(model.qpos0, (10, 1))
+    knee = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "knee_angle_r")]
+    q[3:5, knee] = model.jnt_range[model.joint("knee_angle_r").id, 0] - 0.1  # 2 of 10 frames past the limit
+    assert joint_limit_violation_rate(model, q, tolerance=0.01) == pytest.approx(0.2)
+    lengths = np.ones((50, 2))
+    lengths[:, 1] += 0.001 * np.arange(50)  # smooth change: no jumps
+    lengths[30, 0] = 1.2  # one snap of 20 % and back: two jumps among 49 x 2 frame pairs
+    rate = tendon_jump_rate(lengths, 100.0, QualityThresholds())
+    assert rate == pytest.approx(2 / (49 * 2))
+
+
+def test_bad_site_maps_are_named():
+    body = load_body("legs22")
+    m = site_markers(body, random_motion(body, 0.2), with_rotations=False)
+    r = Retargeter(body)
+    with pytest.raises(MotionFormatError, match="does not have: \\['elbow_r'\\]"):
+        r.retarget(m, site_map={"elbow_r": ["mimic_knee_r"], "hip_r": ["mimic_hip_r"]})
+    with pytest.raises(MotionFormatError, match="no point named 'RKNE'"):
+        r.retarget(m, site_map={"knee_r": ["RKNE"], "hip_r": ["mimic_hip_r"], "pelvis": ["mimic_pelvis"]})
+    with pytest.raises(MotionFormatError, match="only 2 of"):
+        r.retarget(m, site_map={"knee_r": ["mimic_knee_r"], "hip_r": ["mimic_hip_r"]})
+
+
+def test_ablation_shows_what_limits_and_couplings_buy(tmp_path):
+    result = run_ablation(AblationConfig(body="legs22", clips=1, seconds=1.0, out=tmp_path / "a.json"))
+    full, none = result["mean"]["limits+equality"], result["mean"]["neither"]
+    assert full["joint_limit_violation_rate"] == 0.0
+    assert none["joint_limit_violation_rate"] > 0.0
+    assert (tmp_path / "a.json").is_file()
