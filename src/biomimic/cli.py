@@ -14,6 +14,7 @@ from biomimic.benchmark import BenchConfig
 from biomimic.errors import BioMimicError
 from biomimic.learn.train import TrainConfig
 from biomimic.motion.ablation import AblationConfig
+from biomimic.motion.benchmark import RetargetBenchConfig
 from biomimic.motion.dataset import DatasetConfig
 
 
@@ -125,6 +126,16 @@ class Bodies:
         )
 
 
+def _write_csv(path: str, rows: list[dict]) -> None:
+    import csv
+
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
 @dataclass
 class Bench:
     """Throughput: raw MuJoCo batched stepping vs BioMimic environment vs training, with ratios."""
@@ -132,17 +143,26 @@ class Bench:
     config: Annotated[BenchConfig, tyro.conf.arg(name="")] = field(default_factory=BenchConfig)
 
     def execute(self) -> None:
-        import csv
-
         from biomimic.benchmark import run_benchmark
 
         rows = run_benchmark(self.config)
         if self.config.out:
-            keys = sorted({k for r in rows for k in r}, key=lambda k: list(rows[-1]).index(k) if k in rows[-1] else 99)
-            with open(self.config.out, "w", newline="") as f:
-                writer = csv.DictWriter(f, fieldnames=keys)
-                writer.writeheader()
-                writer.writerows(rows)
+            _write_csv(self.config.out, rows)
+
+
+@dataclass
+class BenchRetarget:
+    """Retargeting throughput: IK frames/s on one core (ratio to raw MuJoCo kinematics) and dataset
+    frames/s with 1 and 2 worker processes (ratio to 1 worker), measured in one run."""
+
+    config: Annotated[RetargetBenchConfig, tyro.conf.arg(name="")] = field(default_factory=RetargetBenchConfig)
+
+    def execute(self) -> None:
+        from biomimic.motion.benchmark import run_retarget_benchmark
+
+        rows = run_retarget_benchmark(self.config)
+        if self.config.out:
+            _write_csv(self.config.out, rows)
 
 
 @dataclass
@@ -254,6 +274,7 @@ COMMANDS = {
     "plot": Plot,
     "bodies": Bodies,
     "bench": Bench,
+    "bench-retarget": BenchRetarget,
     "motion-info": MotionInfo,
     "build-walk": BuildWalk,
     "retarget": Retarget,

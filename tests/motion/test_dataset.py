@@ -75,3 +75,34 @@ def test_changed_settings_redo_clips(tmp_path):
     assert [r["status"] for r in retarget_dataset(src, out, cfg, progress=False)] == ["cached", "cached"]
     cfg.retarget.smoothing_cost = 0.1
     assert [r["status"] for r in retarget_dataset(src, out, cfg, progress=False)] == ["done", "done"]
+
+
+def test_a_folder_of_mixed_formats(tmp_path):
+    """AMASS (with a generated model file), BVH, OpenSim and CSV clips side by side."""
+    import numpy as np
+
+    from biomimic.motion.dataset import SourceOptions
+    from biomimic.motion.synthetic import write_smpl_like_model
+
+    src = tmp_path / "src"
+    src.mkdir()
+    model = write_smpl_like_model(tmp_path / "models" / "smplh" / "neutral" / "model.npz")
+    T = 40
+    poses = np.zeros((T, 156))
+    poses[:, 0] = np.pi / 2  # root: SMPL's y-up body stood up in AMASS's z-up world
+    poses[:, 3 * 1] = 0.3 * np.sin(np.linspace(0, np.pi, T))  # left hip swings
+    np.savez(src / "amass.npz", poses=poses, trans=np.tile([0, 0, 0.95], (T, 1)), betas=np.zeros(10),
+             gender=np.array("neutral"), mocap_framerate=np.array(60.0))  # fmt: skip
+    (src / "ik.mot").write_text(
+        "Coordinates\nversion=1\ninDegrees=yes\nendheader\ntime\tpelvis_ty\tknee_angle_r\tlumbar_extension\n"
+        + "".join(f"{t / 100:.2f}\t0.95\t{20 + t}\t3\n" for t in range(30))
+    )
+    (src / "angles.csv").write_text("time,hip_flexion_l\n" + "".join(f"{t / 50},{t}\n" for t in range(20)))
+    cfg = DatasetConfig(workers=1, source=SourceOptions(smpl_model=str(model.parents[2])))
+    rows = {r["clip"]: r for r in retarget_dataset(src, tmp_path / "out", cfg, progress=False)}
+    assert all(r["status"] == "done" for r in rows.values()), rows
+    assert rows["ik"]["frames"] == 30 and rows["angles"]["frames"] == 39  # 20 rows at 50 Hz span 0.38 s: 39 frames at 100 Hz
+    amass = Motion.load(tmp_path / "out" / "amass.npz")
+    assert amass.metadata["source_format"] == "amass_smplh" and amass.fps == 100.0
+    ik = Motion.load(tmp_path / "out" / "ik.npz")
+    assert ik.metadata["dropped_columns"] == ["lumbar_extension"]

@@ -9,11 +9,13 @@ any moment loses at most the clips in flight.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
 import json
 import multiprocessing
+import os
 import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -26,7 +28,7 @@ from biomimic.errors import BioMimicError, MotionFormatError
 from biomimic.motion.library import write_atomic, write_library
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
-from biomimic.motion.quality import QualityThresholds, retarget_quality
+from biomimic.motion.quality import QualityThresholds
 from biomimic.motion.retarget import RetargetConfig, Retargeter
 from biomimic.motion.site_maps import DEFAULT_MAPS, SiteMap, load_site_map
 
@@ -55,8 +57,9 @@ class SourceOptions:
     """Frame rate for files that do not state one (CSV without a time column)."""
     angle_unit: str = "deg"
     """Angle unit of CSV joint-angle tables."""
-    strict_columns: bool = False
-    """Fail on .mot/.sto/.csv columns the body has no joint for (default: drop and record them)."""
+    strict_columns: bool | None = None
+    """Fail on table columns the body has no joint for. Default: CSV fails (likely a typo),
+    .mot/.sto drop and record them (OpenSim results list the subject model's every coordinate)."""
 
 
 @dataclass
@@ -79,7 +82,8 @@ def _site_map_for(markers: MarkerSet, site_names: list[str], fmt: str, opts: Sou
     own = [n for n in site_names if n in markers.names]
     if len(own) >= 3:  # points already named by the body's sites (e.g. a marker set made from a body)
         return {n.removeprefix("mimic_"): [n] for n in own}
-    return DEFAULT_MAPS[fmt]
+    keys = {n.removeprefix("mimic_") for n in site_names}
+    return {k: v for k, v in DEFAULT_MAPS[fmt].items() if k in keys}  # a leg body has no arms
 
 
 def read_markers(path: Path, opts: SourceOptions) -> tuple[MarkerSet, str] | None:
@@ -116,7 +120,7 @@ class ClipConverter:
 
         self.cfg = cfg
         self.body = load_body(cfg.body)
-        self.retargeter = Retargeter(self.body, cfg.retarget)
+        self.retargeter = Retargeter(self.body, cfg.retarget, cfg.thresholds)
 
     def convert(self, path: Path, name: str) -> Motion:
         opts = self.cfg.source
@@ -134,10 +138,11 @@ class ClipConverter:
         suffix = path.suffix.lower()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # dropped columns are recorded in the metadata
+            strict = {} if opts.strict_columns is None else {"strict": opts.strict_columns}
             if suffix in (".mot", ".sto"):
-                motion = joint_angles.load_opensim(path, self.body, opts.fps, opts.strict_columns)
+                motion = joint_angles.load_opensim(path, self.body, opts.fps, **strict)
             elif suffix == ".csv":
-                motion = joint_angles.load_angle_csv(path, self.body, opts.angle_unit, opts.fps, opts.strict_columns)
+                motion = joint_angles.load_angle_csv(path, self.body, opts.angle_unit, opts.fps, **strict)
             else:
                 raise MotionFormatError(
                     f"{path}: unknown motion format {suffix!r}; known: {', '.join(SOURCE_SUFFIXES)}"
@@ -145,32 +150,9 @@ class ClipConverter:
         rt = self.retargeter
         motion = motion.resample(rt.fps, self.body.model)
         qpos = rt.fix_ground(motion.qpos) if rt.has_feet and rt.cfg.fix_ground else motion.qpos
+        # The table's own poses are the targets: the report measures what the ground fix moved.
         targets = MarkerSet(rt.fps, list(rt.site_names), motion.site_pos, None, str(path))
-        from biomimic.motion.kinematics import finite_difference_qvel, site_poses
-
-        site_pos = site_poses(self.body.model, qpos, rt.site_ids)[0]
-        quality = retarget_quality(
-            self.body.model,
-            qpos,
-            rt.fps,
-            site_pos,
-            targets,
-            rt.site_names,
-            self.cfg.thresholds,
-            rt.has_feet,
-            rt.forward_axis,
-        )
-        meta = dict(motion.metadata, name=name, quality=quality.as_dict())
-        return Motion(
-            fps=rt.fps,
-            qpos=qpos,
-            qvel=finite_difference_qvel(self.body.model, qpos, rt.fps),
-            joint_names=motion.joint_names,
-            body=motion.body,
-            site_names=motion.site_names,
-            site_pos=site_pos,
-            metadata=meta,
-        )
+        return rt.make_motion(qpos, targets, dict(motion.metadata, name=name))
 
 
 def find_sources(src: Path) -> list[Path]:
@@ -264,9 +246,10 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
     bar = tqdm(total=len(sources), initial=len(rows), desc=f"retarget -> {cfg.body}", unit="clip", disable=not progress)
     start = time.perf_counter()
     if jobs and cfg.workers > 1:
-        # Spawned workers: a forked copy of a process holding torch/MuJoCo threads can deadlock.
+        # Spawned workers (a forked copy of a process holding torch/MuJoCo threads can deadlock),
+        # one BLAS thread each: the workers are the parallelism.
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(cfg.workers, len(jobs)), mp_context=ctx) as pool:
+        with _single_threaded_children(), ProcessPoolExecutor(min(cfg.workers, len(jobs)), mp_context=ctx) as pool:
             futures = [pool.submit(_convert_job, cfg, s, str(out), c, k) for s, c, k in jobs]
             for fut in as_completed(futures):
                 rows.append(fut.result())
@@ -280,6 +263,21 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
     write_summary(out, rows, time.perf_counter() - start)
     write_library(out, cfg.body, rows, cfg.test_fraction)
     return rows
+
+
+@contextlib.contextmanager
+def _single_threaded_children():
+    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {n: os.environ.get(n) for n in names}
+    os.environ.update({n: "1" for n in names})
+    try:
+        yield
+    finally:
+        for n, v in saved.items():
+            if v is None:
+                os.environ.pop(n, None)
+            else:
+                os.environ[n] = v
 
 
 def write_summary(out: Path, rows: list[dict], seconds: float) -> None:

@@ -104,7 +104,8 @@ def _frame_rate(table: dict[str, np.ndarray], path: Path, fps: float | None) -> 
             raise MotionFormatError(
                 f"{path}: rows are not evenly spaced in time (steps {dt.min():.5f}..{dt.max():.5f} s)"
             )
-        return float(1.0 / np.mean(dt))
+        rate = float((len(dt)) / (table["time"][-1] - table["time"][0]))
+        return float(round(rate)) if abs(rate - round(rate)) < 1e-6 * rate else rate  # times printed rounded
     if fps:
         return float(fps)
     raise MotionFormatError(f"{path}: no 'time' column; pass the frame rate with --fps")

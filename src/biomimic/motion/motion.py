@@ -184,7 +184,7 @@ class Motion:
             n_out = max(2, int(round(self.num_frames * fps / self.fps)))
             t = np.arange(n_out) * self.num_frames / n_out
         else:
-            n_out = max(2, int(np.floor((self.num_frames - 1) * fps / self.fps)) + 1)
+            n_out = max(2, int(np.floor((self.num_frames - 1) * fps / self.fps + 1e-9)) + 1)
             t = np.arange(n_out) * self.fps / fps  # fractional source frame
         i0 = np.minimum(np.floor(t).astype(int), src_qpos.shape[0] - 2)
         w = (t - i0)[:, None]

@@ -64,7 +64,7 @@ class RetargetConfig:
     iterations: int = 20
     """Most IK iterations per frame (warm-started frames converge in a few)."""
     calibration_iterations: int = 200
-    tolerance: float = 1e-4
+    tolerance: float = 1e-3
     """Stop a frame when the largest joint step is below this (rad or m)."""
     fit_scale: bool = True
     fit_offsets: bool = True
@@ -119,7 +119,7 @@ def resample_markers(markers: MarkerSet, fps: float) -> MarkerSet:
     """Linear interpolation of positions; rotations interpolated and re-orthonormalized."""
     if abs(fps - markers.fps) < 1e-9:
         return markers
-    n = max(2, int(np.floor((markers.num_frames - 1) * fps / markers.fps)) + 1)
+    n = max(2, int(np.floor((markers.num_frames - 1) * fps / markers.fps + 1e-9)) + 1)
     t = np.arange(n) * markers.fps / fps
     i0 = np.minimum(np.floor(t).astype(int), markers.num_frames - 2)
     w = (t - i0)[:, None, None]
@@ -135,9 +135,10 @@ def resample_markers(markers: MarkerSet, fps: float) -> MarkerSet:
 class Retargeter:
     """IK for one body; reusable across clips (the model and tasks are built once)."""
 
-    def __init__(self, body: Body, cfg: RetargetConfig | None = None):
+    def __init__(self, body: Body, cfg: RetargetConfig | None = None, thresholds: QualityThresholds | None = None):
         self.body = body
         self.cfg = cfg or RetargetConfig()
+        self.thresholds = thresholds or QualityThresholds()
         self.model = body.model
         self.has_feet = body.free_root and all(
             mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, names[0]) >= 0 for names in FOOT_BODIES.values()
@@ -152,6 +153,9 @@ class Retargeter:
         dependent = sorted(set(range(ik_model.njnt)) - set(independent_joints(ik_model)))
         ik_model.jnt_limited[dependent] = 0
         self.ik_model = ik_model
+        limited = [j for j in np.flatnonzero(ik_model.jnt_limited) if int(ik_model.jnt_type[j]) in SCALAR_JOINTS]
+        self._limited_adr = ik_model.jnt_qposadr[limited]
+        self._limited_lo, self._limited_hi = ik_model.jnt_range[limited, 0], ik_model.jnt_range[limited, 1]
         self.configuration = mink.Configuration(ik_model)
         self.site_names = [n for n, _ in body.info.mimic_sites]
         self.site_ids = body.mimic_site_ids
@@ -201,11 +205,7 @@ class Retargeter:
                 break
 
     def _clip_limits(self, q: np.ndarray) -> np.ndarray:
-        m = self.ik_model
-        for j in np.flatnonzero(m.jnt_limited):
-            if int(m.jnt_type[j]) in SCALAR_JOINTS:
-                a = m.jnt_qposadr[j]
-                q[a] = np.clip(q[a], *m.jnt_range[j])
+        q[self._limited_adr] = np.clip(q[self._limited_adr], self._limited_lo, self._limited_hi)
         return q
 
     def _initial_pose(self, names: list[str], pos: np.ndarray) -> np.ndarray:
@@ -394,41 +394,33 @@ class Retargeter:
             qpos = self.solve(pinned, weights, init=qpos)
             if self.cfg.fix_ground:
                 qpos = self.fix_ground(qpos)
-        return self.make_motion(qpos, targets, name, calib, markers)
-
-    def make_motion(self, qpos, targets: MarkerSet, name: str, calib: Calibration, source: MarkerSet) -> Motion:
-        model = self.model
-        qvel = finite_difference_qvel(model, qpos, self.fps)
-        site_pos, _ = site_poses(model, qpos, self.site_ids)
-        quality = retarget_quality(
-            model,
-            qpos,
-            self.fps,
-            site_pos,
-            targets,
-            self.site_names,
-            QualityThresholds(),
-            self.has_feet,
-            self.forward_axis,
-        )
         metadata = {
             "name": name,
-            "source": source.source,
-            "source_format": source.metadata.get("format", ""),
-            "source_fps": source.fps,
-            "retarget": {k: v for k, v in asdict(self.cfg).items()},
+            "source": markers.source,
+            "source_format": markers.metadata.get("format", ""),
+            "source_fps": markers.fps,
+            "retarget": asdict(self.cfg),
             "calibration": calib.as_dict(),
-            "quality": quality.as_dict(),
         }
+        return self.make_motion(qpos, targets, metadata)
+
+    def make_motion(self, qpos: np.ndarray, targets: MarkerSet, metadata: dict) -> Motion:
+        """A Motion at the output rate from solved poses, with the quality report (measured
+        against `targets`, the sites the poses should reach) added to `metadata`."""
+        model = self.model
+        site_pos, _ = site_poses(model, qpos, self.site_ids)
+        quality = retarget_quality(
+            model, qpos, self.fps, site_pos, targets, self.site_names, self.thresholds, self.has_feet, self.forward_axis
+        )
         return Motion(
             fps=self.fps,
             qpos=qpos,
-            qvel=qvel,
+            qvel=finite_difference_qvel(model, qpos, self.fps),
             joint_names=self.body.joint_names,
             body=self.body.info.name,
             site_names=list(self.site_names),
             site_pos=site_pos,
-            metadata=metadata,
+            metadata=dict(metadata, quality=quality.as_dict()),
         )
 
 
