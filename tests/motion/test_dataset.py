@@ -101,7 +101,8 @@ def test_a_folder_of_mixed_formats(tmp_path):
     cfg = DatasetConfig(workers=1, source=SourceOptions(smpl_model=str(model.parents[2])))
     rows = {r["clip"]: r for r in retarget_dataset(src, tmp_path / "out", cfg, progress=False)}
     assert all(r["status"] == "done" for r in rows.values()), rows
-    assert rows["ik"]["frames"] == 30 and rows["angles"]["frames"] == 39  # 20 rows at 50 Hz span 0.38 s: 39 frames at 100 Hz
+    assert rows["ik"]["frames"] == 30
+    assert rows["angles"]["frames"] == 39  # 20 rows at 50 Hz span 0.38 s: 39 frames at 100 Hz
     amass = Motion.load(tmp_path / "out" / "amass.npz")
     assert amass.metadata["source_format"] == "amass_smplh" and amass.fps == 100.0
     ik = Motion.load(tmp_path / "out" / "ik.npz")
