@@ -78,7 +78,7 @@ def test_changed_settings_redo_clips(tmp_path):
 
 
 def test_a_folder_of_mixed_formats(tmp_path):
-    """AMASS (with a generated model file), BVH, OpenSim and CSV clips side by side."""
+    """AMASS and two-person SMPL-X (with generated model files), OpenSim and CSV clips side by side."""
     import numpy as np
 
     from biomimic.motion.dataset import SourceOptions
@@ -87,6 +87,7 @@ def test_a_folder_of_mixed_formats(tmp_path):
     src = tmp_path / "src"
     src.mkdir()
     model = write_smpl_like_model(tmp_path / "models" / "smplh" / "neutral" / "model.npz")
+    write_smpl_like_model(tmp_path / "models" / "SMPLX_NEUTRAL.npz", "SMPLX")
     T = 40
     poses = np.zeros((T, 156))
     poses[:, 0] = np.pi / 2  # root: SMPL's y-up body stood up in AMASS's z-up world
@@ -97,11 +98,16 @@ def test_a_folder_of_mixed_formats(tmp_path):
         "Coordinates\nversion=1\ninDegrees=yes\nendheader\ntime\tpelvis_ty\tknee_angle_r\tlumbar_extension\n"
         + "".join(f"{t / 100:.2f}\t0.95\t{20 + t}\t3\n" for t in range(30))
     )
+    pair = {"root_orient": np.zeros((2, T, 3)), "pose_body": np.zeros((2, T, 63)), "betas": np.zeros((2, 10))}
+    pair["root_orient"][:, :, 0] = np.pi / 2
+    pair["trans"] = np.stack([np.tile([0, 0, 0.95], (T, 1)), np.tile([1.5, 0, 0.95], (T, 1))])
+    np.savez(src / "pair.npz", **pair, mocap_frame_rate=np.array(30.0))
     (src / "angles.csv").write_text("time,hip_flexion_l\n" + "".join(f"{t / 50},{t}\n" for t in range(20)))
     cfg = DatasetConfig(workers=1, source=SourceOptions(smpl_model=str(model.parents[2])))
     rows = {r["clip"]: r for r in retarget_dataset(src, tmp_path / "out", cfg, progress=False)}
     assert all(r["status"] == "done" for r in rows.values()), rows
     assert rows["ik"]["frames"] == 30
+    assert rows["pair_p0"]["status"] == rows["pair_p1"]["status"] == "done"  # one clip per person
     assert rows["angles"]["frames"] == 39  # 20 rows at 50 Hz span 0.38 s: 39 frames at 100 Hz
     amass = Motion.load(tmp_path / "out" / "amass.npz")
     assert amass.metadata["source_format"] == "amass_smplh" and amass.fps == 100.0

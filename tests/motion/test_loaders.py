@@ -280,3 +280,26 @@ def test_csv_joint_angles_in_radians_without_time(tmp_path, legs22):
     j = mujoco.mj_name2id(legs22.model, mujoco.mjtObj.mjOBJ_JOINT, "hip_flexion_l")
     np.testing.assert_allclose(m.qpos[:, legs22.model.jnt_qposadr[j]], [0.1, 0.2, 0.3])
     np.testing.assert_allclose(m.qvel[1, legs22.model.jnt_dofadr[j]], 5.0)  # 0.1 rad per 1/50 s
+
+
+def test_two_person_smplx(tmp_path, smplx_model):
+    from biomimic.motion.smpl import smplx_people
+
+    T = 3
+    trans = np.stack([np.zeros((T, 3)), np.tile([1.0, 0.0, 0.0], (T, 1))])  # the second person 1 m away
+    path = tmp_path / "pair.npz"
+    np.savez(
+        path,
+        root_orient=np.zeros((2, T, 3)),
+        pose_body=np.zeros((2, T, 63)),
+        trans=trans,
+        betas=np.zeros((2, 10)),
+        fps=np.array(30.0),
+    )
+    assert smplx_people(path) == 2
+    with pytest.raises(MotionFormatError, match="holds 2 people; choose one with person=0..1"):
+        load_smplx(path, model_path=str(smplx_model))
+    a = load_smplx(path, model_path=str(smplx_model), person=0)
+    b = load_smplx(path, model_path=str(smplx_model), person=1)
+    np.testing.assert_allclose(b.positions - a.positions, np.broadcast_to([1.0, 0, 0], a.positions.shape), atol=1e-12)
+    assert b.metadata["person"] == 1

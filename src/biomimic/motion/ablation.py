@@ -11,11 +11,12 @@ which is the situation real motion capture puts a retargeter in.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from biomimic.motion.dataset import SourceOptions
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.retarget import RetargetConfig
 
@@ -42,6 +43,7 @@ class AblationConfig:
     body: str = "myofullbody"
     src: Path | None = None
     """Folder of source clips (as `biomimic retarget` reads); default: generated clips."""
+    source: SourceOptions = field(default_factory=SourceOptions)
     clips: int = 3
     seconds: float = 2.0
     proportion: float = 0.1
@@ -70,19 +72,19 @@ def distort_markers(markers: MarkerSet, proportion: float, noise_m: float, rng: 
 
 def _clips(cfg: AblationConfig, body) -> list[tuple[str, MarkerSet]]:
     if cfg.src is not None:
-        from biomimic.motion.dataset import SourceOptions, _site_map_for, find_sources, read_markers
+        from biomimic.motion.dataset import find_sources, read_markers, site_map_for
         from biomimic.motion.retarget import map_to_sites
 
         site_names = [n for n, _ in body.info.mimic_sites]
         out = []
         for path in find_sources(Path(cfg.src)):
-            found = read_markers(path, SourceOptions())
+            found = read_markers(path, cfg.source)
             if found is None:
                 continue  # joint-angle tables involve no IK
-            markers, fmt = found
-            out.append(
-                (path.stem, map_to_sites(markers, body, _site_map_for(markers, site_names, fmt, SourceOptions())))
-            )
+            sets, fmt = found
+            for suffix, markers in sets:
+                site_map = site_map_for(markers, site_names, fmt, cfg.source)
+                out.append((path.stem + suffix, map_to_sites(markers, body, site_map)))
         return out
     from biomimic.motion.synthetic import random_motion, site_markers
 

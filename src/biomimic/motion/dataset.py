@@ -76,7 +76,7 @@ class DatasetConfig:
         return json.dumps(asdict(self) | {"workers": None}, sort_keys=True)
 
 
-def _site_map_for(markers: MarkerSet, site_names: list[str], fmt: str, opts: SourceOptions) -> SiteMap:
+def site_map_for(markers: MarkerSet, site_names: list[str], fmt: str, opts: SourceOptions) -> SiteMap:
     if opts.site_map:
         return load_site_map(opts.site_map)
     own = [n for n in site_names if n in markers.names]
@@ -86,15 +86,17 @@ def _site_map_for(markers: MarkerSet, site_names: list[str], fmt: str, opts: Sou
     return {k: v for k, v in DEFAULT_MAPS[fmt].items() if k in keys}  # a leg body has no arms
 
 
-def read_markers(path: Path, opts: SourceOptions) -> tuple[MarkerSet, str] | None:
-    """The points of a point-based source and its format family, or None for joint tables."""
+def read_markers(path: Path, opts: SourceOptions) -> tuple[list[tuple[str, MarkerSet]], str] | None:
+    """The point sets of a point-based source, each with a clip-name suffix ('' for a one-person
+    file, '_p0', '_p1', ... for each person of a multi-person SMPL-X file), and the format
+    family; None for joint-angle tables."""
     from biomimic.motion import bvh, c3d, smpl
 
     suffix = path.suffix.lower()
     if suffix == ".bvh":
-        return bvh.load_bvh(path, unit=opts.unit or "cm", up_axis=opts.up_axis or "y"), "bvh"
+        return [("", bvh.load_bvh(path, unit=opts.unit or "cm", up_axis=opts.up_axis or "y"))], "bvh"
     if suffix == ".c3d":
-        return c3d.load_c3d(path, up_axis=opts.up_axis or "z", unit=opts.unit), "c3d"
+        return [("", c3d.load_c3d(path, up_axis=opts.up_axis or "z", unit=opts.unit))], "c3d"
     if suffix == ".npz":
         try:
             with np.load(path, allow_pickle=False) as f:
@@ -102,9 +104,17 @@ def read_markers(path: Path, opts: SourceOptions) -> tuple[MarkerSet, str] | Non
         except Exception as exc:
             raise MotionFormatError(f"{path}: not a readable .npz file ({exc})") from exc
         if {"poses", "trans"} <= keys:
-            return smpl.load_amass(path, opts.smpl_model, opts.up_axis or "z", opts.fps), "smpl"
+            return [("", smpl.load_amass(path, opts.smpl_model, opts.up_axis or "z", opts.fps))], "smpl"
         if {"root_orient", "pose_body"} <= keys:
-            return smpl.load_smplx(path, opts.smpl_model, opts.up_axis or "z", opts.fps), "smpl"
+            people = smpl.smplx_people(path)
+            sets = [
+                (
+                    "" if people == 1 else f"_p{p}",
+                    smpl.load_smplx(path, opts.smpl_model, opts.up_axis or "z", opts.fps, p if people > 1 else None),
+                )
+                for p in range(people)
+            ]
+            return sets, "smpl"
         raise MotionFormatError(
             f"{path}: .npz is neither AMASS SMPL-H (poses, trans) nor SMPL-X (root_orient, pose_body); "
             f"it has {', '.join(sorted(keys)[:8])}"
@@ -122,14 +132,18 @@ class ClipConverter:
         self.body = load_body(cfg.body)
         self.retargeter = Retargeter(self.body, cfg.retarget, cfg.thresholds)
 
-    def convert(self, path: Path, name: str) -> Motion:
+    def convert(self, path: Path, name: str) -> list[tuple[str, Motion]]:
+        """(clip name, Motion) for each person in the file (one, except multi-person SMPL-X)."""
         opts = self.cfg.source
         found = read_markers(path, opts)
-        if found is not None:
-            markers, fmt = found
-            site_map = _site_map_for(markers, self.retargeter.site_names, fmt, opts)
-            return self.retargeter.retarget(markers, site_map, name=name)
-        return self._from_joint_table(path, name)
+        if found is None:
+            return [(name, self._from_joint_table(path, name))]
+        sets, fmt = found
+        out = []
+        for suffix, markers in sets:
+            site_map = site_map_for(markers, self.retargeter.site_names, fmt, opts)
+            out.append((name + suffix, self.retargeter.retarget(markers, site_map, name=name + suffix)))
+        return out
 
     def _from_joint_table(self, path: Path, name: str) -> Motion:
         from biomimic.motion import joint_angles
@@ -191,35 +205,37 @@ def _row(clip: str, status: str, file: str = "", motion: Motion | None = None, e
 _WORKER: ClipConverter | None = None
 
 
-def _convert_job(cfg: DatasetConfig, src: str, out: str, clip: str, key: str) -> dict:
-    """Worker entry point: convert, write the Motion, then its cache record (in that order)."""
+def _convert_job(cfg: DatasetConfig, src: str, out: str, clip: str, key: str) -> list[dict]:
+    """Worker entry point: convert, write the Motion(s), then the cache record (in that order)."""
     global _WORKER
     if _WORKER is None or _WORKER.cfg != cfg:
         _WORKER = ClipConverter(cfg)
-    out_dir, file = Path(out), f"{clip}.npz"
+    out_dir = Path(out)
     try:
-        motion = _WORKER.convert(Path(src), clip)
+        motions = _WORKER.convert(Path(src), clip)
     except BioMimicError as exc:
-        return _row(clip, "error", error=str(exc))
+        return [_row(clip, "error", error=str(exc))]
     except Exception as exc:  # an IK or physics failure on one clip must not stop the dataset
-        return _row(clip, "error", error=f"{type(exc).__name__}: {exc}")
-    motion.save(out_dir / file)
-    row = _row(clip, "done", file, motion)
+        return [_row(clip, "error", error=f"{type(exc).__name__}: {exc}")]
+    rows = []
+    for name, motion in motions:
+        motion.save(out_dir / f"{name}.npz")
+        rows.append(_row(name, "done", f"{name}.npz", motion))
     record = _cache_record(out_dir, clip)
     record.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(record, json.dumps({"key": key, "row": row}))
-    return row
+    write_atomic(record, json.dumps({"key": key, "rows": rows}))
+    return rows
 
 
-def _cached(out: Path, clip: str, key: str) -> dict | None:
+def _cached(out: Path, clip: str, key: str) -> list[dict] | None:
     record = _cache_record(out, clip)
     try:
         data = json.loads(record.read_text())
     except (OSError, json.JSONDecodeError):
         return None
-    if data.get("key") != key or not (out / data["row"]["file"]).is_file():
+    if data.get("key") != key or not all((out / r["file"]).is_file() for r in data.get("rows", [])):
         return None
-    return data["row"] | {"status": "cached"}
+    return [r | {"status": "cached"} for r in data["rows"]]
 
 
 def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = True) -> list[dict]:
@@ -240,10 +256,16 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
         key = hashlib.sha256((_file_hash(path) + settings).encode()).hexdigest()
         hit = _cached(out, clip, key)
         if hit is not None:
-            rows.append(hit)
+            rows.extend(hit)
         else:
             jobs.append((str(path), clip, key))
-    bar = tqdm(total=len(sources), initial=len(rows), desc=f"retarget -> {cfg.body}", unit="clip", disable=not progress)
+    bar = tqdm(
+        total=len(sources),
+        initial=len(sources) - len(jobs),
+        desc=f"retarget -> {cfg.body}",
+        unit="clip",
+        disable=not progress,
+    )
     start = time.perf_counter()
     if jobs and cfg.workers > 1:
         # Spawned workers (a forked copy of a process holding torch/MuJoCo threads can deadlock),
@@ -252,11 +274,11 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
         with _single_threaded_children(), ProcessPoolExecutor(min(cfg.workers, len(jobs)), mp_context=ctx) as pool:
             futures = [pool.submit(_convert_job, cfg, s, str(out), c, k) for s, c, k in jobs]
             for fut in as_completed(futures):
-                rows.append(fut.result())
+                rows.extend(fut.result())
                 bar.update(1)
     else:
         for s, c, k in jobs:
-            rows.append(_convert_job(cfg, s, str(out), c, k))
+            rows.extend(_convert_job(cfg, s, str(out), c, k))
             bar.update(1)
     bar.close()
     rows.sort(key=lambda r: r["clip"])

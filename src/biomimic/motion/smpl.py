@@ -242,14 +242,42 @@ def load_amass(
     return _markers(model, betas, pose[:, : model.num_joints], trans, rate, path, up_axis, "amass_smplh")
 
 
-def load_smplx(
-    path: str | os.PathLike, model_path: str | None = None, up_axis: str = "z", fps: float | None = None
-) -> MarkerSet:
-    """SMPL-X parameters (`root_orient`, `pose_body`, `pose_hand`, `trans`, `betas`[, `pose_jaw`, `pose_eye`])."""
-    path = Path(path)
-    data = _read_params(path)
+_PER_PERSON = {"root_orient": 2, "pose_body": 2, "pose_hand": 2, "pose_jaw": 2, "pose_eye": 2, "trans": 2, "betas": 1}
+
+
+def smplx_people(path: str | os.PathLike) -> int:
+    """How many people an SMPL-X parameter file holds: two-person data (e.g. a supporter and a
+    recipient) stacks each field along a leading person axis, (P, T, ...)."""
+    data = _read_params(Path(path))
     if not is_smplx(data):
         raise MotionFormatError(f"{path}: not an SMPL-X parameter file: needs 'root_orient' and 'pose_body'")
+    return int(data["root_orient"].shape[0]) if np.ndim(data["root_orient"]) == 3 else 1
+
+
+def load_smplx(
+    path: str | os.PathLike,
+    model_path: str | None = None,
+    up_axis: str = "z",
+    fps: float | None = None,
+    person: int | None = None,
+) -> MarkerSet:
+    """SMPL-X parameters (`root_orient`, `pose_body`, `pose_hand`, `trans`, `betas`[, `pose_jaw`,
+    `pose_eye`]), of one person; `person` picks one from a multi-person file."""
+    path = Path(path)
+    data = _read_params(path)
+    people = smplx_people(path)
+    if people > 1 or person is not None:
+        if person is None:
+            raise MotionFormatError(f"{path}: holds {people} people; choose one with person=0..{people - 1}")
+        if not 0 <= person < people:
+            raise MotionFormatError(f"{path}: person {person} out of range, the file holds {people}")
+        if people > 1:
+            data = {
+                k: (v[person] if k in _PER_PERSON and np.ndim(v) == _PER_PERSON[k] + 1 else v) for k, v in data.items()
+            }
+            gender = data.get("gender")
+            if gender is not None and np.ndim(gender) == 1:
+                data["gender"] = gender[person]
     root = _field(data, "root_orient", path, (3,))
     T = len(root)
     body = _field(data, "pose_body", path, (63,))
@@ -270,7 +298,10 @@ def load_smplx(
             f"{path}: SMPL-X parameters need a 55-joint SMPL-X model, {model.path} has {model.num_joints}"
         )
     pose = np.concatenate([root, body, jaw, eye, hand], axis=1).reshape(T, -1, 3)
-    return _markers(model, betas, pose, trans, rate, path, up_axis, "smplx")
+    markers = _markers(model, betas, pose, trans, rate, path, up_axis, "smplx")
+    if people > 1:
+        markers.metadata["person"] = person
+    return markers
 
 
 def _markers(model, betas, pose, trans, fps, path, up_axis, kind) -> MarkerSet:
