@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 
 import tyro
 
+from biomimic.analysis.gait_eval import GaitEvalConfig
 from biomimic.benchmark import BenchConfig
 from biomimic.errors import BioMimicError
 from biomimic.learn.train import TrainConfig
@@ -33,6 +34,34 @@ class Train:
 
         run_dir = resume(self.resume, self.total_steps) if self.resume else train(self.config)
         print(f"run folder: {run_dir}")
+
+
+@dataclass
+class TrainGait:
+    """Train a gait-study preset with one command: 'walk-level' (legs22, level ground) or
+    'walk-rough' (rough-ground curriculum to 0.06 m, fine-tuned from a walk-level run)."""
+
+    preset: tyro.conf.Positional[Literal["walk-level", "walk-rough"]]
+    recipe: Literal["tracking", "thesis"] = "tracking"
+    init_from: Path | None = None
+    """walk-rough: the walk-level run to start from (recommended)."""
+    total_steps: int | None = None
+    runs_dir: str = "runs"
+    run_name: str = ""
+    progress: bool = True
+
+    def execute(self) -> None:
+        from biomimic.learn.presets import preset
+        from biomimic.learn.train import train
+
+        cfg = preset(self.preset, self.recipe)
+        cfg.runs_dir, cfg.progress = self.runs_dir, self.progress
+        cfg.run_name = self.run_name or f"{self.preset}-{self.recipe}"
+        if self.init_from:
+            cfg.init_from = str(self.init_from)
+        if self.total_steps:
+            cfg.ppo.total_steps = self.total_steps
+        print(f"run folder: {train(cfg)}")
 
 
 @dataclass
@@ -82,6 +111,39 @@ class Render:
             seed=self.seed,
             checkpoint=self.checkpoint,
         )
+        print(f"written: {path}")
+
+
+@dataclass
+class Gait:
+    """Gait analysis of a run's policy over seeded long episodes on level and/or rough ground:
+    events, joint-angle curves vs the reference, RMSE left/right, activations, work -> report.md."""
+
+    run: tyro.conf.Positional[Path]
+    terrain: Literal["level", "rough", "both"] = "both"
+    config: Annotated[GaitEvalConfig, tyro.conf.arg(name="")] = field(default_factory=GaitEvalConfig)
+    out: Path | None = None
+    """Report folder (default: RUN/gait)."""
+
+    def execute(self) -> None:
+        from biomimic.analysis.gait_eval import analyse, reference_cycles, rollout
+        from biomimic.analysis.gait_report import write_report
+
+        results, reference = {}, None
+        for terrain in ("level", "rough") if self.terrain == "both" else (self.terrain,):
+            trace, task = rollout(self.run, terrain, self.config)
+            if reference is None:
+                reference = reference_cycles(task.body.info.name, task.body.model, task.body.info.opensim_signs)
+            results[terrain] = analyse(trace, task, reference)
+        header = (
+            f"{self.run.name} ({self.config.episodes} episodes of {self.config.seconds:g} s, seed {self.config.seed})"
+        )
+        path = write_report(results, reference, self.out or self.run / "gait", header, self.run)
+        for terrain, r in results.items():
+            print(
+                f"{terrain}: {r['walked_full']}/{len(r['episodes'])} walked {self.config.seconds:g} s, "
+                f"mean survival {r['survival_s_mean']:.1f} s, speed {r['speed_m_s']:.2f} m/s"
+            )
         print(f"written: {path}")
 
 
@@ -269,9 +331,11 @@ class RetargetAblation:
 
 COMMANDS = {
     "train": Train,
+    "train-gait": TrainGait,
     "eval": Eval,
     "render": Render,
     "plot": Plot,
+    "gait": Gait,
     "bodies": Bodies,
     "bench": Bench,
     "bench-retarget": BenchRetarget,

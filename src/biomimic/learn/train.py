@@ -43,6 +43,12 @@ class TrainConfig:
     torch_threads: int = 0
     """PyTorch CPU threads (0: all cores). Physics and networks take turns, so both can use every core."""
     progress: bool = True
+    init_from: str = ""
+    """Start from the latest checkpoint of this run folder (policy, value, normalizer): fine-tuning,
+    e.g. a rough-ground policy from a level-ground one. Observation and action sizes must match."""
+    terrain_curriculum: tuple[float, ...] = ()
+    """Rough-terrain heights (m) trained in turn, each for an equal share of the steps; empty: the
+    task's own terrain throughout."""
 
 
 def config_from_dict(cls, data: dict):
@@ -96,12 +102,23 @@ class Trainer:
         torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)
         self.cfg = cfg
         self.run_dir = run_dir
-        self.task: ImitationTask = make_task(cfg.task)
-        self.ppo = PPO(self.task.obs_dim, self.task.act_dim, cfg.ppo)
         self.global_step = 0
         self.iteration = 0
         if resume:
             state = load_checkpoint(run_dir)
+            self.global_step = state["global_step"]
+        self.terrain_height = self._curriculum_height()
+        self.task: ImitationTask = make_task(self._task_config())
+        self.ppo = PPO(self.task.obs_dim, self.task.act_dim, cfg.ppo)
+        if cfg.init_from and not resume:
+            start = load_checkpoint(Path(cfg.init_from))
+            if (start["obs_dim"], start["act_dim"]) != (self.task.obs_dim, self.task.act_dim):
+                raise CheckpointError(
+                    f"{cfg.init_from}: its policy takes {start['obs_dim']} observations / {start['act_dim']} actions, "
+                    f"this task has {self.task.obs_dim} / {self.task.act_dim}"
+                )
+            self.ppo.load_state_dict(start["ppo"])
+        if resume:
             self.ppo.load_state_dict(state["ppo"])
             self.global_step, self.iteration = state["global_step"], state["iteration"]
             restore_rng_state(state["rng"])
@@ -111,6 +128,27 @@ class Trainer:
         from torch.utils.tensorboard import SummaryWriter
 
         self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=self.global_step if resume else None)
+
+    def _curriculum_height(self) -> float | None:
+        stages = self.cfg.terrain_curriculum
+        if not stages:
+            return None
+        k = min(len(stages) - 1, int(len(stages) * self.global_step / max(1, self.cfg.ppo.total_steps)))
+        return float(stages[k])
+
+    def _task_config(self):
+        if self.terrain_height is None:
+            return self.cfg.task
+        return dataclasses.replace(self.cfg.task, terrain="rough", terrain_height=self.terrain_height)
+
+    def _advance_curriculum(self, obs: torch.Tensor) -> torch.Tensor:
+        """Rebuild the task on the next terrain when its share of the steps begins."""
+        height = self._curriculum_height()
+        if height == self.terrain_height:
+            return obs
+        self.terrain_height = height
+        self.task = make_task(self._task_config())
+        return self.task.reset()
 
     def checkpoint_state(self) -> dict:
         return {
@@ -189,6 +227,7 @@ class Trainer:
             desc=self.run_dir.name,
         )
         while self.global_step < cfg.ppo.total_steps:
+            obs = self._advance_curriculum(obs)
             obs, stats, losses, rollout, (collect_s, total_s) = self.iterate(obs)
             self.global_step += steps_per_iter
             self.iteration += 1

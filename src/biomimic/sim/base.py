@@ -27,6 +27,7 @@ class SimState:
     muscle_length: torch.Tensor  # (N, nu)
     muscle_velocity: torch.Tensor  # (N, nu)
     muscle_force: torch.Tensor  # (N, nu)
+    actuator_torque: torch.Tensor  # (N, nv) generalized force of the muscles (joint torques, N m)
 
 
 class Simulator(Protocol):

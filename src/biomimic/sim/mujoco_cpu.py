@@ -62,6 +62,7 @@ class MujocoCPUSimulator:
                 "actuator_length",
                 "actuator_velocity",
                 "actuator_force",
+                "qfrc_actuator",
             )
         }
         self.batch.reset()
@@ -126,6 +127,7 @@ class MujocoCPUSimulator:
             muscle_length=self._t(o["actuator_length"][rows]),
             muscle_velocity=self._t(o["actuator_velocity"][rows]),
             muscle_force=self._t(o["actuator_force"][rows]),
+            actuator_torque=self._t(o["qfrc_actuator"][rows]),
         )
 
     def state(self) -> SimState:

@@ -18,12 +18,28 @@ import numpy as np
 import torch
 
 from biomimic.bodies import Body, load_body
+from biomimic.bodies.scene import Floor, RoughTerrain
 from biomimic.motion.library import load_motions
 from biomimic.sim import MujocoCPUSimulator, SimState, Simulator
 from biomimic.tasks.geometry import heading_rotation, quat_to_mat, rotation_angle, to_frame
 from biomimic.tasks.reference import ReferenceFrame, ReferenceTrajectory
 from biomimic.tasks.rewards import RewardScales, RewardWeights, mean_sq, mean_sq_norm, tracking_reward
 from biomimic.tasks.sampling import ClipSampler
+
+
+@dataclass
+class GaitOptions:
+    """Walking-specific terms on top of tracking (see `tasks/gait.py` and docs/gait.md)."""
+
+    recipe: str = "none"
+    """'none': plain tracking; 'thesis': the thesis' reward, observations and termination, term by
+    term; 'tracking': the tracking reward plus a forward-velocity goal, a fall termination and a
+    gait-phase input."""
+    goal_weight: float = 0.2
+    """'tracking': weight of the velocity goal exp(-8 ((vx - vx_ref)^2 + vy^2)) against tracking."""
+    fall_height_fraction: float = 0.86
+    """End an episode when the pelvis is below this fraction of the reference's mean pelvis height
+    (the thesis' 0.8 m threshold on its model's ~0.93 m standing pelvis)."""
 
 
 @dataclass
@@ -37,6 +53,11 @@ class ImitationConfig:
     """Which split list of a motion library to use ('train', 'test' or 'all')."""
     sampling: str = "adaptive"
     """How episodes pick a library clip: 'adaptive' (by recent failure rate) or 'uniform'."""
+    terrain: str = "level"
+    """'level' ground, or 'rough': a seeded height field (flat for the first metres)."""
+    terrain_height: float = 0.06
+    """Rough terrain: largest height offset (m)."""
+    terrain_seed: int = 0
     num_envs: int = 128
     nthread: int = 0
     """MuJoCo threads (0: all cores)."""
@@ -48,9 +69,19 @@ class ImitationConfig:
     full-body config uses 1.0 for training; leg-only bodies span less, so the default is tighter."""
     root_deviation_threshold: float = 0.4
     """Terminate when the root is further than this from the reference root (m)."""
+    gait: GaitOptions = field(default_factory=GaitOptions)
+    """The gait study's recipes ('thesis', 'tracking'); 'none' is plain motion tracking."""
     weights: RewardWeights = field(default_factory=RewardWeights)
     scales: RewardScales = field(default_factory=RewardScales)
     seed: int = 0
+
+
+def terrain_floor(terrain: str, height: float, seed: int) -> Floor | None:
+    if terrain == "level":
+        return None
+    if terrain == "rough":
+        return RoughTerrain(max_height=height, seed=seed)
+    raise ValueError(f"terrain must be 'level' or 'rough', got {terrain!r}")
 
 
 class Frame(NamedTuple):
@@ -63,7 +94,7 @@ class Frame(NamedTuple):
 class ImitationTask:
     def __init__(self, cfg: ImitationConfig, sim: Simulator | None = None, body: Body | None = None):
         self.cfg = cfg
-        self.body = body or load_body(cfg.body)
+        self.body = body or load_body(cfg.body, terrain_floor(cfg.terrain, cfg.terrain_height, cfg.terrain_seed))
         model = self.body.model
         self.sim = sim or MujocoCPUSimulator(
             model,
@@ -194,6 +225,14 @@ class ImitationTask:
         root_dev = (s.site_pos[:, 0] - ref.root_pos).norm(dim=-1) if self.free_root else zero
         return errors, site_dev, root_dev
 
+    def _reward(
+        self, s: SimState, frame: Frame, ref: ReferenceFrame, errors: dict[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        return tracking_reward(errors, self.cfg.weights, self.cfg.scales)
+
+    def _failed(self, s: SimState, site_dev: torch.Tensor, root_dev: torch.Tensor) -> torch.Tensor:
+        return (site_dev > self.cfg.site_deviation_threshold) | (root_dev > self.cfg.root_deviation_threshold)
+
     # --- step -----------------------------------------------------------------------------
     def step(self, action: torch.Tensor):
         ctrl = (0.5 + 0.5 * action).clamp(0.0, 1.0)
@@ -204,8 +243,8 @@ class ImitationTask:
         frame = self._frame(s.qpos, s.site_pos)
         ref = self.ref.at(self.start + self.t, self.clip)
         errors, site_dev, root_dev = self._errors(s, frame, ref)
-        reward, terms = tracking_reward(errors, self.cfg.weights, self.cfg.scales)
-        failed = (site_dev > self.cfg.site_deviation_threshold) | (root_dev > self.cfg.root_deviation_threshold)
+        reward, terms = self._reward(s, frame, ref, errors)
+        failed = self._failed(s, site_dev, root_dev)
         terminated = failed | unstable
         reward = torch.where(unstable | ~torch.isfinite(reward), torch.zeros_like(reward), reward)
         truncated = ~terminated & (self.t >= self.cfg.max_episode_steps)
@@ -246,4 +285,8 @@ class ImitationTask:
 def make_task(cfg: ImitationConfig) -> ImitationTask:
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
+    if cfg.gait.recipe != "none":
+        from biomimic.tasks.gait import GaitTask
+
+        return GaitTask(cfg)
     return ImitationTask(cfg)

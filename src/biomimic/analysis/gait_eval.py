@@ -1,0 +1,226 @@
+"""Walk a trained policy for long seeded episodes on level or rough ground and measure its gait.
+
+Episodes do not end on tracking error here, only on a fall (pelvis below a fraction of its
+standing height, as the thesis terminates) or an unstable simulation: the question is how long
+the body walks and how, not how closely it follows the reference.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from biomimic.analysis.gait import (
+    CYCLE_POINTS,
+    GaitEvents,
+    cycle_curves,
+    cycles,
+    detect_events,
+    joint_work,
+    rmse,
+    spatiotemporal,
+)
+from biomimic.learn.checkpoint import load_checkpoint
+from biomimic.learn.ppo import PPO
+from biomimic.learn.train import load_run_config
+from biomimic.motion.library import load_motion
+from biomimic.motion.quality import foot_heights
+from biomimic.tasks.imitation import make_task
+
+GAIT_JOINTS = ("hip_flexion", "hip_adduction", "knee_angle", "ankle_angle")
+SIDES = {"right": "r", "left": "l"}
+# Muscles whose activity rises on uneven ground in human data (soleus, gastrocnemius, vasti,
+# gluteus maximus, tibialis anterior), by name prefix in the myo models.
+STANCE_MUSCLES = (
+    "soleus",
+    "gastroc",
+    "gasmed",
+    "gaslat",
+    "vasti",
+    "vasint",
+    "vaslat",
+    "vasmed",
+    "glutmax",
+    "glmax",
+    "tibant",
+)
+
+
+@dataclass
+class GaitEvalConfig:
+    episodes: int = 10
+    seconds: float = 20.0
+    seed: int = 0
+    rough_height: float = 0.06
+    fall_height_fraction: float = 0.86
+    """Fall when the pelvis is below this fraction of its standing height (the thesis' 0.8 m on
+    its model's ~0.93 m standing pelvis)."""
+    checkpoint: str = "latest.pt"
+
+
+@dataclass
+class Trace:
+    """What one batch of episodes recorded, per step (T, N, ...)."""
+
+    dt: float
+    qpos: np.ndarray
+    qvel: np.ndarray
+    act: np.ndarray
+    torque: np.ndarray
+    foot_force: np.ndarray  # (T, N, 2: right, left)
+    alive: np.ndarray  # (T, N)
+    muscle_names: list[str] = field(default_factory=list)
+
+
+def _joint_signals(model: mujoco.MjModel, opensim_signs: dict) -> dict[str, tuple[int, int, float]]:
+    """joint name -> (qpos address, dof address, sign to OpenSim convention)."""
+    out = {}
+    for joint in GAIT_JOINTS:
+        for s in SIDES.values():
+            name = f"{joint}_{s}"
+            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if jid >= 0:
+                out[name] = (int(model.jnt_qposadr[jid]), int(model.jnt_dofadr[jid]), opensim_signs.get(name, 1.0))
+    return out
+
+
+def rollout(run_dir: Path, terrain: str, cfg: GaitEvalConfig, progress: bool = True) -> tuple[Trace, object]:
+    run = load_run_config(run_dir)
+    steps = int(round(cfg.seconds * 100))
+    t = run.task
+    t.num_envs, t.seed, t.max_episode_steps = cfg.episodes, cfg.seed, steps + 10
+    t.site_deviation_threshold = t.root_deviation_threshold = math.inf
+    t.terrain, t.terrain_height, t.terrain_seed = terrain, cfg.rough_height, cfg.seed
+    task = make_task(t)
+    ppo = PPO(task.obs_dim, task.act_dim, run.ppo)
+    ppo.load_state_dict(load_checkpoint(run_dir, cfg.checkpoint)["ppo"])
+    ppo.agent.eval()
+    torch.set_num_threads(run.torch_threads or os.cpu_count() or 1)
+    standing = float(task.ref.at(torch.arange(task.ref.num_frames)).qpos[:, 2].mean())
+    obs = task.reset()
+    alive = torch.ones(cfg.episodes, dtype=torch.bool)
+    rec = {k: [] for k in ("qpos", "qvel", "act", "torque", "foot_force", "alive")}
+    for _ in tqdm(range(steps), desc=f"gait {terrain}", disable=not progress):
+        obs, _, terminated, _, _ = task.step(ppo.act_deterministic(obs))
+        s = task.sim.state()
+        fell = s.qpos[:, 2] < cfg.fall_height_fraction * standing
+        alive &= ~(fell | terminated)
+        ff = s.foot_force
+        rec["qpos"].append(s.qpos.numpy().copy())
+        rec["qvel"].append(s.qvel.numpy().copy())
+        rec["act"].append(s.act.numpy().copy())
+        rec["torque"].append(s.actuator_torque.numpy().copy())
+        rec["foot_force"].append(torch.stack([ff[:, 0] + ff[:, 1], ff[:, 2] + ff[:, 3]], dim=1).numpy())
+        rec["alive"].append(alive.numpy().copy())
+        if not alive.any():
+            break
+    arrays = {k: np.stack(v) for k, v in rec.items()}
+    return Trace(dt=task.dt, muscle_names=task.body.muscle_names, **arrays), task
+
+
+def reference_cycles(body_name: str, model, opensim_signs: dict) -> dict[str, np.ndarray]:
+    """(C, 101) cycle curves of each gait joint of the body's bundled walk (degrees, OpenSim
+    signs), cycles cut at its own heel strikes (a sole point reaching the floor)."""
+    walk = load_motion("walk", body_name).resample(100.0, model)
+    heights = foot_heights(model, walk.qpos)
+    signals = _joint_signals(model, opensim_signs)
+    out = {}
+    for side, s in SIDES.items():
+        contact = heights[:, 0 if side == "right" else 1] < 0.005
+        ev = detect_events(1000.0 * contact, 0.01)
+        for joint in GAIT_JOINTS:
+            name = f"{joint}_{s}"
+            if name in signals:
+                qadr, _, sign = signals[name]
+                out[name] = cycle_curves(np.rad2deg(sign * walk.qpos[:, qadr]), ev.heel_strikes)
+    return out
+
+
+def analyse(trace: Trace, task, reference: dict[str, np.ndarray]) -> dict:
+    """Per-episode and pooled gait figures from a rollout."""
+    model = task.body.model
+    signals = _joint_signals(model, task.body.info.opensim_signs)
+    heading = np.array([1.0, 0.0])  # the walk goes along +x
+    N = trace.alive.shape[1]
+    ref_mean = {k: v.mean(axis=0) for k, v in reference.items()}
+    episodes, curves = [], {k: [] for k in signals}
+    first_rmse = {k: [] for k in signals}
+    all_rmse = {k: [] for k in signals}
+    work = {f"{j}_{s}": {"positive": [], "negative": []} for j in ("hip_flexion", "knee_angle") for s in SIDES.values()}
+    act_sum, act_frames = np.zeros(trace.act.shape[2]), 0
+    for e in range(N):
+        alive = trace.alive[:, e]
+        T = int(alive.sum()) if not alive.all() else len(alive)
+        if T < 2:
+            episodes.append({"survival_s": T * trace.dt, "cycles": 0})
+            continue
+        events: dict[str, GaitEvents] = {
+            side: detect_events(trace.foot_force[:T, e, k], trace.dt) for k, side in enumerate(SIDES)
+        }
+        st = spatiotemporal(trace.qpos[:T, e, :2], events, trace.dt, heading)
+        episodes.append(
+            {
+                "survival_s": T * trace.dt,
+                "walked_full": bool(alive.all()),
+                "cycles": len(cycles(events["right"].heel_strikes)),
+                "speed_m_s": st.speed_m_s,
+                "stride_length_m": st.stride_length_m,
+                "cadence_steps_min": st.cadence_steps_min,
+                "stance_fraction": st.stance_fraction,
+            }
+        )
+        act_sum += trace.act[:T, e].sum(axis=0)
+        act_frames += T
+        for side, s in SIDES.items():
+            hs = events[side].heel_strikes
+            for name, (qadr, dadr, sign) in signals.items():
+                if not name.endswith(f"_{s}"):
+                    continue
+                c = cycle_curves(np.rad2deg(sign * trace.qpos[:T, e, qadr]), hs[hs < T])
+                if len(c) == 0:
+                    continue
+                curves[name].append(c)
+                if name in ref_mean:
+                    errs = [rmse(row, ref_mean[name]) for row in c]
+                    first_rmse[name].append(errs[0])
+                    all_rmse[name] += errs
+                if name in work:
+                    for a, b in cycles(hs[hs < T]):
+                        pos, neg = joint_work(trace.torque[a:b, e, dadr], trace.qvel[a:b, e, dadr], trace.dt)
+                        work[name]["positive"].append(pos)
+                        work[name]["negative"].append(neg)
+    mean = lambda xs: float(np.mean(xs)) if len(xs) else float("nan")  # noqa: E731
+    table = {}
+    for joint in GAIT_JOINTS:
+        r, lft = f"{joint}_r", f"{joint}_l"
+        if r in signals and lft in signals:
+            row = {
+                "right_first_cycle": mean(first_rmse[r]),
+                "left_first_cycle": mean(first_rmse[lft]),
+                "right_all_cycles": mean(all_rmse[r]),
+                "left_all_cycles": mean(all_rmse[lft]),
+            }
+            row["left_right_difference_first"] = abs(row["left_first_cycle"] - row["right_first_cycle"])
+            table[joint] = row
+    finished = [ep for ep in episodes if ep.get("cycles", 0) > 0]
+    return {
+        "episodes": episodes,
+        "walked_full": int(sum(ep.get("walked_full", False) for ep in episodes)),
+        "survival_s_mean": mean([ep["survival_s"] for ep in episodes]),
+        "cycles_mean": mean([ep["cycles"] for ep in episodes]),
+        "speed_m_s": mean([ep["speed_m_s"] for ep in finished]),
+        "stride_length_m": mean([ep["stride_length_m"] for ep in finished if np.isfinite(ep["stride_length_m"])]),
+        "cadence_steps_min": mean([ep["cadence_steps_min"] for ep in finished if np.isfinite(ep["cadence_steps_min"])]),
+        "rmse_deg": table,
+        "activation": dict(zip(trace.muscle_names, (act_sum / max(act_frames, 1)).tolist(), strict=True)),
+        "joint_work_j_per_cycle": {k: {s: mean(v[s]) for s in v} for k, v in work.items()},
+        "curves": {k: np.concatenate(v).tolist() if v else [] for k, v in curves.items()},
+        "cycle_points": CYCLE_POINTS,
+    }

@@ -1,0 +1,141 @@
+"""The gait report: Markdown with PNG figures, from `gait_eval` results on one or two terrains.
+
+Figures follow the thesis' layout: joint-angle curves over the reference band (its Figure 4.2),
+per-joint RMSE left and right (Table 4.1), mean muscle activation on level vs rough ground
+(Table 4.2), plus joint work, survival and spatio-temporal figures and the learning curves.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from biomimic.analysis.gait_eval import GAIT_JOINTS, STANCE_MUSCLES  # noqa: E402
+
+TITLES = {
+    "hip_flexion": "hip flexion",
+    "hip_adduction": "hip adduction",
+    "knee_angle": "knee flexion",
+    "ankle_angle": "ankle dorsiflexion",
+}
+
+
+def plot_angles(result: dict, reference: dict[str, np.ndarray], title: str, out: Path) -> Path:
+    pct = np.linspace(0, 100, result["cycle_points"])
+    fig, axes = plt.subplots(1, len(GAIT_JOINTS), figsize=(16, 3.6))
+    for ax, joint in zip(axes, GAIT_JOINTS, strict=True):
+        ref = reference.get(f"{joint}_r")
+        if ref is not None and len(ref):
+            m, sd = ref.mean(axis=0), ref.std(axis=0)
+            ax.fill_between(pct, m - sd - 0.3, m + sd + 0.3, color="0.8", label="reference mean ± 1 SD")
+            ax.plot(pct, m, color="0.4", lw=1)
+        for side, s, color in (("right", "r", "C3"), ("left", "l", "C0")):
+            c = np.asarray(result["curves"].get(f"{joint}_{s}", []))
+            if len(c):
+                ax.plot(pct, c.mean(axis=0), color=color, lw=2, label=f"{side} (mean of {len(c)} cycles)")
+        ax.set_title(TITLES[joint])
+        ax.set_xlabel("gait cycle (%)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("angle (deg)")
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_activation(results: dict[str, dict], out: Path) -> Path:
+    names = list(next(iter(results.values()))["activation"])
+    right = [n for n in names if n.endswith("_r")]
+    fig, ax = plt.subplots(figsize=(12, 3.8))
+    width = 0.8 / len(results)
+    for k, (label, res) in enumerate(results.items()):
+        ax.bar(np.arange(len(right)) + k * width, [res["activation"][n] for n in right], width, label=label)
+    ax.set_xticks(np.arange(len(right)) + 0.4 - width / 2, [n[:-2] for n in right], rotation=60, fontsize=8)
+    ax.set_ylabel("mean activation (right leg)")
+    ax.legend()
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _fmt(x: float, digits: int = 2) -> str:
+    return "–" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def write_report(results: dict[str, dict], reference: dict, out_dir: Path, header: str, run_dir: Path | None) -> Path:
+    """`results`: {label (e.g. 'level', 'rough'): analyse() output}."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lines = [f"# Gait report: {header}", ""]
+    lines += ["## Survival and spatio-temporal figures", ""]
+    lines += [
+        "| terrain | episodes walking the full time | mean survival (s) | gait cycles (right, mean) "
+        "| speed (m/s) | stride (m) | cadence (steps/min) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, r in results.items():
+        lines.append(
+            f"| {label} | {r['walked_full']}/{len(r['episodes'])} | {_fmt(r['survival_s_mean'], 1)} | "
+            f"{_fmt(r['cycles_mean'], 1)} | {_fmt(r['speed_m_s'])} | {_fmt(r['stride_length_m'])} | "
+            f"{_fmt(r['cadence_steps_min'], 0)} |"
+        )
+    for label, r in results.items():
+        png = plot_angles(r, reference, f"{header}: {label}", out_dir / f"angles_{label}.png")
+        lines += ["", f"## Joint angles, {label}", "", f"![joint angles]({png.name})", ""]
+        lines += [
+            "| joint | RMSE right, first cycle (deg) | left, first cycle | left-right difference "
+            "| right, all cycles | left, all cycles |",
+            "|---|---|---|---|---|---|",
+        ]
+        for joint, row in r["rmse_deg"].items():
+            cells = ("right_first_cycle", "left_first_cycle", "left_right_difference_first")
+            cells += ("right_all_cycles", "left_all_cycles")
+            lines.append(f"| {TITLES[joint]} | " + " | ".join(_fmt(row[c]) for c in cells) + " |")
+        lines += ["", "| joint work per cycle (J) | positive | negative |", "|---|---|---|"]
+        for joint, w in r["joint_work_j_per_cycle"].items():
+            lines.append(f"| {joint} | {_fmt(w['positive'])} | {_fmt(w['negative'])} |")
+    png = plot_activation(results, out_dir / "activation.png")
+    lines += ["", "## Muscle activation", "", f"![activation]({png.name})", ""]
+    labels = list(results)
+    lines += ["| muscle | " + " | ".join(labels) + (" | change |" if len(labels) == 2 else " |")]
+    lines += ["|---" * (len(labels) + 1 + (len(labels) == 2)) + "|"]
+    names = list(results[labels[0]]["activation"])
+    for n in names:
+        vals = [results[lbl]["activation"][n] for lbl in labels]
+        change = f" | {100 * (vals[1] - vals[0]) / max(vals[0], 1e-9):+.0f} %" if len(vals) == 2 else ""
+        lines.append(f"| {n} | " + " | ".join(f"{v:.3f}" for v in vals) + change + " |")
+    if len(labels) == 2:
+        stance = [n for n in names if n.startswith(STANCE_MUSCLES)]
+        rises = [n for n in stance if results[labels[1]]["activation"][n] > results[labels[0]]["activation"][n]]
+        lines += [
+            "",
+            f"Stance muscles (soleus, gastrocnemii, vasti, gluteus maximus, tibialis anterior): activation is higher "
+            f"on {labels[1]} than on {labels[0]} ground for {len(rises)} of {len(stance)}"
+            + (f" ({', '.join(rises)})." if rises else "."),
+        ]
+    if run_dir is not None and (Path(run_dir) / "metrics.csv").is_file():
+        from biomimic.analysis.plots import plot_learning_curves
+
+        png = plot_learning_curves(run_dir, out_dir / "learning_curves.png")
+        lines += ["", "## Learning curves", "", f"![learning curves]({png.name})"]
+    ref_note = next(iter(reference.values()), np.zeros((0, 0)))
+    lines += [
+        "",
+        f"Reference: the body's bundled walk ({len(ref_note)} cycles of one measured subject, so its SD band is "
+        "nearly zero; the grey band is widened by 0.3 deg to stay visible). Events: contact when a foot's "
+        "vertical force passes 20 N (off below 10 N); cycles from heel strike to heel strike, 0-100 %.",
+    ]
+    slim = {k: {kk: vv for kk, vv in v.items() if kk != "curves"} for k, v in results.items()}
+    (out_dir / "gait.json").write_text(json.dumps(slim, indent=1))
+    path = out_dir / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

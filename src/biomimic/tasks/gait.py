@@ -1,0 +1,136 @@
+"""The gait study's walking task on a tracking base: two recipes selected by `GaitOptions.recipe`.
+
+`thesis` reproduces the thesis term by term: total = cross * (0.4 goal + 0.6 imitation) with
+goal = exp(-8 ((vx - vx_ref)^2 + vz^2)) and imitation = 0.75 exp(-2 sum pos_err^2) +
+0.25 exp(-0.1 sum vel_err^2) over 11 coordinates (hip flexion and adduction, knee flexion, ankle
+dorsiflexion on both sides; pelvis tilt, obliquity and rotation); crossing feet halve the total;
+a knee more than 0.4 rad from the reference halves the imitation term; an episode ends when the
+pelvis drops below the fall height. Observations are the thesis' kind: pelvis state, joint
+state, body positions and velocities, and the reference pose and velocity of the current step
+(no muscle state, no look-ahead).
+
+`tracking` keeps the MuscleMimic tracking reward and observations and adds what a robust gait
+needs: a forward-velocity goal (so the body keeps walking when it falls behind the reference
+rather than hurrying back onto it), the same fall termination on top of the tracking
+terminations, and the gait phase (sin, cos) as input, so the policy knows where in the cycle
+the reference is even when it has drifted from it.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from biomimic.sim import SimState
+from biomimic.tasks.geometry import to_frame
+from biomimic.tasks.imitation import Frame, ImitationConfig, ImitationTask
+from biomimic.tasks.reference import ReferenceFrame
+
+THESIS_JOINTS = tuple(f"{j}_{s}" for s in "rl" for j in ("hip_flexion", "hip_adduction", "knee_angle", "ankle_angle"))
+RECIPES = ("thesis", "tracking")
+
+
+def quat_error(q_sim: torch.Tensor, q_ref: torch.Tensor) -> torch.Tensor:
+    """(N, 3) rotation vector of q_ref^-1 q_sim (w, x, y, z): the orientation error in the
+    reference's frame; its components are tilt/obliquity/rotation errors for small angles."""
+    w1, v1 = q_ref[:, :1], -q_ref[:, 1:]
+    w2, v2 = q_sim[:, :1], q_sim[:, 1:]
+    w = w1 * w2 - (v1 * v2).sum(1, keepdim=True)
+    v = w1 * v2 + w2 * v1 + torch.cross(v1, v2, dim=1)
+    v = torch.where(w < 0, -v, v)
+    return 2.0 * torch.atan2(v.norm(dim=1, keepdim=True), w.abs()) * torch.nn.functional.normalize(v, dim=1)
+
+
+class GaitTask(ImitationTask):
+    def __init__(self, cfg: ImitationConfig, **kwargs):
+        if cfg.gait.recipe not in RECIPES:
+            raise ValueError(f"gait recipe must be one of {RECIPES}, got {cfg.gait.recipe!r}")
+        self.recipe = cfg.gait.recipe
+        self._prev_root_vel = None
+        super().__init__(cfg, **kwargs)
+
+    def _setup_gait(self) -> None:
+        """Indices and constants, once the body and reference exist."""
+        model = self.body.model
+        joints = [model.joint(n) for n in THESIS_JOINTS]
+        self.thesis_qadr = torch.as_tensor([int(j.qposadr[0]) for j in joints], device=self.device)
+        self.thesis_vadr = torch.as_tensor([int(j.dofadr[0]) for j in joints], device=self.device)
+        self.knee_cols = torch.as_tensor([THESIS_JOINTS.index(f"knee_angle_{s}") for s in "rl"], device=self.device)
+        names = [n for n, _ in self.body.info.mimic_sites]
+        self.ankle = (names.index("mimic_ankle_r"), names.index("mimic_ankle_l"))
+        up = torch.tensor([0.0, 0.0, 1.0], device=self.device)
+        self.left_axis = torch.linalg.cross(up, self.forward_axis)
+        frames = self.ref.at(torch.arange(int(self.ref.lengths.sum()), device=self.device))
+        self.fall_height = self.cfg.gait.fall_height_fraction * float(frames.qpos[:, 2].mean())
+
+    def reset(self) -> torch.Tensor:
+        if not hasattr(self, "fall_height"):
+            self._setup_gait()
+        self._prev_root_vel = None
+        return super().reset()
+
+    # --- observations ----------------------------------------------------------------------
+    def _observe(self, s: SimState, frame: Frame) -> torch.Tensor:
+        phase_frame = self.start + self.t
+        length = self.ref.lengths[self.clip]
+        phase = 2 * torch.pi * torch.remainder(phase_frame, length).float() / length.float()
+        cycle = torch.stack([torch.sin(phase), torch.cos(phase)], dim=1)
+        if self.recipe == "tracking":
+            return torch.cat([super()._observe(s, frame), cycle], dim=1)
+        heading = frame.heading
+        root_vel = to_frame(heading, s.qvel[:, :3])
+        prev = self._prev_root_vel if self._prev_root_vel is not None else root_vel
+        self._prev_root_vel = root_vel
+        ref = self.ref.at(phase_frame, self.clip)
+        rel_vel = to_frame(heading, s.site_vel - s.qvel[:, None, :3])
+        parts = [
+            s.qpos[:, 2:3],
+            -frame.root_mat[:, 2, :],
+            root_vel,
+            s.qvel[:, 3:6],
+            (root_vel - prev) / self.dt,  # pelvis acceleration
+            s.qpos[:, self.joint_qadr],
+            0.1 * s.qvel[:, self.joint_vadr],
+            frame.rel_sites.flatten(1),
+            0.1 * rel_vel.flatten(1),
+            ref.qpos[:, self.thesis_qadr],
+            0.1 * ref.qvel[:, self.thesis_vadr],
+            quat_error(s.qpos[:, 3:7], ref.qpos[:, 3:7]),
+        ]
+        return torch.cat(parts, dim=1)
+
+    # --- reward and termination ------------------------------------------------------------
+    def _velocity_goal(self, s: SimState, frame: Frame, ref: ReferenceFrame) -> torch.Tensor:
+        v = to_frame(frame.heading, s.qvel[:, :3])
+        v_ref = to_frame(frame.heading, ref.qvel[:, :3])
+        forward_err = (v - v_ref) @ self.forward_axis
+        sideways = v @ self.left_axis
+        return torch.exp(-8.0 * (forward_err.square() + sideways.square()))
+
+    def _feet_crossed(self, frame: Frame) -> torch.Tensor:
+        lateral = frame.rel_sites[:, list(self.ankle)] @ self.left_axis  # (N, 2: right, left)
+        return lateral[:, 1] < lateral[:, 0]
+
+    def _reward(self, s, frame, ref, errors):
+        goal = self._velocity_goal(s, frame, ref)
+        if self.recipe == "tracking":
+            tracking, terms = super()._reward(s, frame, ref, errors)
+            w = self.cfg.gait.goal_weight
+            return (1 - w) * tracking + w * goal, {**terms, "goal": goal}
+        pos_err = s.qpos[:, self.thesis_qadr] - ref.qpos[:, self.thesis_qadr]
+        vel_err = s.qvel[:, self.thesis_vadr] - ref.qvel[:, self.thesis_vadr]
+        pelvis_err = quat_error(s.qpos[:, 3:7], ref.qpos[:, 3:7])
+        pelvis_vel_err = s.qvel[:, 3:6] - ref.qvel[:, 3:6]
+        pos = pos_err.square().sum(1) + pelvis_err.square().sum(1)
+        vel = vel_err.square().sum(1) + pelvis_vel_err.square().sum(1)
+        imitation = 0.75 * torch.exp(-2.0 * pos) + 0.25 * torch.exp(-0.1 * vel)
+        knee_off = (pos_err[:, self.knee_cols].abs() > 0.4).float().sum(1)
+        imitation = imitation * 0.5**knee_off
+        cross = torch.where(self._feet_crossed(frame), 0.5, 1.0)
+        total = cross * (0.4 * goal + 0.6 * imitation)
+        return total, {"goal": goal, "imitation": imitation, "feet_crossed": (cross < 1).float()}
+
+    def _failed(self, s: SimState, site_dev: torch.Tensor, root_dev: torch.Tensor) -> torch.Tensor:
+        fell = s.qpos[:, 2] < self.fall_height
+        if self.recipe == "thesis":
+            return fell
+        return fell | super()._failed(s, site_dev, root_dev)

@@ -1,0 +1,43 @@
+"""Gait presets: both run, the rough one climbs its terrain curriculum and can start from a run."""
+
+import pytest
+
+from biomimic.errors import CheckpointError
+from biomimic.learn.presets import preset
+from biomimic.learn.train import Trainer, resume, train
+
+
+def _small(cfg, tmp_path, name, steps):
+    cfg.task.num_envs, cfg.task.nthread = 8, 1
+    cfg.ppo.total_steps, cfg.ppo.rollout_steps = steps, 16
+    cfg.runs_dir, cfg.run_name, cfg.progress, cfg.checkpoint_every = str(tmp_path), name, False, 1
+    return cfg
+
+
+def test_walk_rough_climbs_its_curriculum_from_a_level_run(tmp_path):
+    level = train(_small(preset("walk-level"), tmp_path, "level", 8 * 16))
+    cfg = _small(preset("walk-rough"), tmp_path, "rough", 3 * 8 * 16)
+    cfg.init_from = str(level)
+    trainer = Trainer(cfg, tmp_path / "rough")
+    assert trainer.terrain_height == 0.02
+    start = {k: v.clone() for k, v in trainer.ppo.agent.state_dict().items()}
+    from biomimic.learn.checkpoint import load_checkpoint
+
+    saved = load_checkpoint(level)["ppo"]["agent"]
+    assert saved.keys() == start.keys()
+    assert all((saved[k] == v).all() for k, v in start.items())  # started from the level run
+    trainer.train()
+    assert trainer.terrain_height == 0.06  # the last stage
+    assert trainer.task.body.model.hfield_size[0, 2] == pytest.approx(0.06)
+    assert any((v != trainer.ppo.agent.state_dict()[k]).any() for k, v in start.items())  # it trained on
+    resumed = Trainer(cfg, tmp_path / "rough", resume=True)
+    assert resumed.terrain_height == 0.06  # the stage follows the step counter on resume
+    resume(tmp_path / "rough", total_steps=4 * 8 * 16)
+
+
+def test_init_from_a_run_with_other_sizes_is_a_clear_error(tmp_path):
+    level = train(_small(preset("walk-level"), tmp_path, "level", 8 * 16))
+    cfg = _small(preset("walk-level", recipe="thesis"), tmp_path, "thesis", 8 * 16)
+    cfg.init_from = str(level)
+    with pytest.raises(CheckpointError, match="observations"):
+        Trainer(cfg, tmp_path / "thesis")

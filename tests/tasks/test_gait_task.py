@@ -1,0 +1,51 @@
+"""The gait task's two recipes: observations, reward terms and the fall termination."""
+
+import math
+
+import pytest
+import torch
+
+from biomimic.tasks.gait import GaitTask, quat_error
+from biomimic.tasks.imitation import GaitOptions, ImitationConfig, make_task
+
+
+def _task(recipe: str, **kw) -> GaitTask:
+    return make_task(ImitationConfig(num_envs=8, nthread=1, gait=GaitOptions(recipe=recipe), **kw))
+
+
+@pytest.mark.parametrize("recipe", ["thesis", "tracking"])
+def test_recipes_step_and_report_their_terms(recipe):
+    task = _task(recipe)
+    assert isinstance(task, GaitTask)
+    obs = task.reset()
+    assert obs.shape == (8, task.obs_dim) and torch.isfinite(obs).all()
+    _, reward, terminated, _, info = task.step(torch.zeros(8, task.act_dim))
+    assert torch.isfinite(reward).all() and (reward >= 0).all() and (reward <= 1).all()
+    assert "goal" in info["terms"]
+    if recipe == "thesis":
+        assert {"imitation", "feet_crossed"} <= set(info["terms"])
+
+
+def test_thesis_episodes_end_only_when_the_pelvis_falls():
+    task = _task("thesis", site_deviation_threshold=1e-6)  # tracking thresholds do not apply
+    task.reset()
+    _, _, terminated, _, _ = task.step(torch.zeros(8, task.act_dim))
+    assert not terminated.any()  # standing at the reference start: far from a fall
+    ended_early = torch.zeros(8, dtype=torch.bool)
+    for _ in range(200):  # no muscle drive: the body collapses
+        _, _, terminated, _, _ = task.step(-torch.ones(8, task.act_dim))
+        ended_early |= terminated
+        if ended_early.all():
+            break
+    assert ended_early.all()
+    s = task.sim.state()
+    assert task.fall_height == pytest.approx(0.86 * 0.93, abs=0.06)
+    assert torch.isfinite(s.qpos).all()
+
+
+def test_quat_error_small_angles():
+    q_ref = torch.tensor([[1.0, 0.0, 0.0, 0.0]])
+    a = 0.1
+    q = torch.tensor([[math.cos(a / 2), 0.0, math.sin(a / 2), 0.0]])
+    torch.testing.assert_close(quat_error(q, q_ref), torch.tensor([[0.0, a, 0.0]]))
+    torch.testing.assert_close(quat_error(-q, q_ref), torch.tensor([[0.0, a, 0.0]]))  # same rotation
