@@ -18,7 +18,7 @@ import numpy as np
 
 from biomimic.bodies.scene import Body
 from biomimic.errors import MotionFormatError
-from biomimic.motion.kinematics import SCALAR_JOINTS, apply_joint_equalities, finite_difference_qvel, site_positions
+from biomimic.motion.kinematics import SCALAR_JOINTS, apply_joint_equalities
 from biomimic.motion.motion import Motion
 
 PELVIS_ROTATIONS = ("pelvis_tilt", "pelvis_list", "pelvis_rotation")  # about OpenSim z, x, y, in order
@@ -164,16 +164,7 @@ def table_to_motion(
         warnings.warn(msg + "; dropped", stacklevel=2)
     apply_joint_equalities(model, qpos)
     metadata = {"format": source_format, "source": str(path), "mapped_columns": used, "dropped_columns": unknown}
-    return Motion(
-        fps=rate,
-        qpos=qpos,
-        qvel=finite_difference_qvel(model, qpos, rate),
-        joint_names=body.joint_names,
-        body=body.info.name,
-        site_names=[n for n, _ in body.info.mimic_sites],
-        site_pos=site_positions(model, qpos, body.mimic_site_ids),
-        metadata=metadata,
-    )
+    return Motion.from_poses(body, qpos, rate, metadata)
 
 
 def _rot(axis: int, angle: np.ndarray) -> np.ndarray:

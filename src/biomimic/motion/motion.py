@@ -51,6 +51,23 @@ class Motion:
     def cyclic(self) -> bool:
         return self.loop_offset is not None
 
+    @classmethod
+    def from_poses(cls, body, qpos: np.ndarray, fps: float, metadata: dict | None = None) -> Motion:
+        """A motion of `body` (a compiled `Body`) from poses: velocities by central differences
+        on the manifold, the body's mimic site positions."""
+        from biomimic.motion.kinematics import finite_difference_qvel, site_poses
+
+        return cls(
+            fps=fps,
+            qpos=qpos,
+            qvel=finite_difference_qvel(body.model, qpos, fps),
+            joint_names=body.joint_names,
+            body=body.info.name,
+            site_names=[n for n, _ in body.info.mimic_sites],
+            site_pos=site_poses(body.model, qpos, body.mimic_site_ids)[0],
+            metadata=dict(metadata or {}),
+        )
+
     # --- validation -----------------------------------------------------------------------
     def check(self) -> None:
         """Internal consistency: shapes agree, values finite, fps sane."""

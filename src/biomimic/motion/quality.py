@@ -13,6 +13,13 @@ from biomimic.motion.kinematics import SCALAR_JOINTS, collision_geoms, finite_di
 FOOT_BODIES = {"right": ("calcn_r", "toes_r", "talus_r"), "left": ("calcn_l", "toes_l", "talus_l")}
 
 
+def has_feet(body) -> bool:
+    """A free-root body with the myo models' foot bodies: one that stands on the floor."""
+    return body.free_root and all(
+        mujoco.mj_name2id(body.model, mujoco.mjtObj.mjOBJ_BODY, names[0]) >= 0 for names in FOOT_BODIES.values()
+    )
+
+
 def foot_heights(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
     """(T, 2: right, left) height of each foot's lowest point above z = 0, per pose."""
     feet = [collision_geoms(model, prefixes) for prefixes in FOOT_BODIES.values()]

@@ -21,10 +21,10 @@ import numpy as np
 from biomimic.bodies.registry import independent_joints
 from biomimic.bodies.scene import Body
 from biomimic.errors import MotionFormatError
-from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, finite_difference_qvel, site_poses
+from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, site_poses
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
-from biomimic.motion.quality import FOOT_BODIES, QualityThresholds, foot_heights, retarget_quality
+from biomimic.motion.quality import QualityThresholds, foot_heights, has_feet, retarget_quality
 from biomimic.motion.site_maps import SiteMap
 from biomimic.motion.stance_ik import ik_model as sole_site_model
 
@@ -140,9 +140,7 @@ class Retargeter:
         self.cfg = cfg or RetargetConfig()
         self.thresholds = thresholds or QualityThresholds()
         self.model = body.model
-        self.has_feet = body.free_root and all(
-            mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, names[0]) >= 0 for names in FOOT_BODIES.values()
-        )
+        self.has_feet = has_feet(body)
         # Bodies with feet get heel/toe sites on the soles, the contact points the skate fix pins.
         if self.has_feet:
             ik_model, soles = sole_site_model(body)
@@ -407,21 +405,12 @@ class Retargeter:
     def make_motion(self, qpos: np.ndarray, targets: MarkerSet, metadata: dict) -> Motion:
         """A Motion at the output rate from solved poses, with the quality report (measured
         against `targets`, the sites the poses should reach) added to `metadata`."""
-        model = self.model
-        site_pos, _ = site_poses(model, qpos, self.site_ids)
-        quality = retarget_quality(
-            model, qpos, self.fps, site_pos, targets, self.site_names, self.thresholds, self.has_feet, self.forward_axis
-        )
-        return Motion(
-            fps=self.fps,
-            qpos=qpos,
-            qvel=finite_difference_qvel(model, qpos, self.fps),
-            joint_names=self.body.joint_names,
-            body=self.body.info.name,
-            site_names=list(self.site_names),
-            site_pos=site_pos,
-            metadata=dict(metadata, quality=quality.as_dict()),
-        )
+        motion = Motion.from_poses(self.body, qpos, self.fps, metadata)
+        motion.metadata["quality"] = retarget_quality(
+            self.model, qpos, self.fps, motion.site_pos, targets, self.site_names, self.thresholds,
+            self.has_feet, self.forward_axis,
+        ).as_dict()  # fmt: skip
+        return motion
 
 
 def _segments(flags: np.ndarray) -> list[tuple[int, int]]:

@@ -14,23 +14,31 @@ from biomimic.errors import MotionFormatError
 
 SiteMap = dict[str, list[str]]
 
+LIMBS = ("hip", "knee", "ankle", "toe", "shoulder", "elbow", "hand")
+
+
+def _one_each(names: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
+    return {limb: (name,) for limb, name in zip(LIMBS, names, strict=True)}
+
+
+def _bilateral(right: str, left: str, names: dict[str, tuple[str, ...]]) -> SiteMap:
+    """`{limb}_r` / `{limb}_l` sites from the source's side prefix and its names per limb."""
+    return {
+        f"{limb}_{s}": [f"{prefix}{n}" for n in names[limb]]
+        for s, prefix in (("r", right), ("l", left))
+        for limb in LIMBS
+    }
+
+
 SMPL: SiteMap = {
     "pelvis": ["pelvis"],
     "torso": ["spine3"],
     "head": ["head"],
-    **{
-        f"{part}_{s}": [f"{side}_{joint}"]
-        for s, side in (("r", "right"), ("l", "left"))
-        for part, joint in (
-            ("hip", "hip"),
-            ("knee", "knee"),
-            ("ankle", "ankle"),
-            ("toe", "foot"),
-            ("shoulder", "shoulder"),
-            ("elbow", "elbow"),
-            ("hand", "wrist"),
-        )
-    },
+    **_bilateral(
+        "right_",
+        "left_",
+        _one_each(("hip", "knee", "ankle", "foot", "shoulder", "elbow", "wrist")),
+    ),
 }
 
 # CMU / Motionbuilder naming, the most common in public BVH collections.
@@ -38,19 +46,7 @@ BVH: SiteMap = {
     "pelvis": ["Hips"],
     "torso": ["Spine1"],
     "head": ["Head"],
-    **{
-        f"{part}_{s}": [f"{side}{joint}"]
-        for s, side in (("r", "Right"), ("l", "Left"))
-        for part, joint in (
-            ("hip", "UpLeg"),
-            ("knee", "Leg"),
-            ("ankle", "Foot"),
-            ("toe", "ToeBase"),
-            ("shoulder", "Arm"),
-            ("elbow", "ForeArm"),
-            ("hand", "Hand"),
-        )
-    },
+    **_bilateral("Right", "Left", _one_each(("UpLeg", "Leg", "Foot", "ToeBase", "Arm", "ForeArm", "Hand"))),
 }
 
 # Vicon Plug-in Gait marker names. Surface markers sit off the joint centres; the per-site
@@ -59,19 +55,19 @@ PLUG_IN_GAIT: SiteMap = {
     "pelvis": ["LASI", "RASI", "LPSI", "RPSI"],
     "torso": ["C7", "T10", "CLAV", "STRN"],
     "head": ["LFHD", "RFHD", "LBHD", "RBHD"],
-    **{
-        f"{part}_{s}": [f"{S}{m}" for m in markers]
-        for s, S in (("r", "R"), ("l", "L"))
-        for part, markers in (
-            ("hip", ("ASI", "THI")),
-            ("knee", ("KNE",)),
-            ("ankle", ("ANK",)),
-            ("toe", ("TOE",)),
-            ("shoulder", ("SHO",)),
-            ("elbow", ("ELB",)),
-            ("hand", ("WRA", "WRB")),
-        )
-    },
+    **_bilateral(
+        "R",
+        "L",
+        {
+            "hip": ("ASI", "THI"),
+            "knee": ("KNE",),
+            "ankle": ("ANK",),
+            "toe": ("TOE",),
+            "shoulder": ("SHO",),
+            "elbow": ("ELB",),
+            "hand": ("WRA", "WRB"),
+        },
+    ),  # fmt: skip
 }
 
 DEFAULT_MAPS = {"smpl": SMPL, "bvh": BVH, "c3d": PLUG_IN_GAIT}

@@ -17,10 +17,10 @@ import numpy as np
 
 from biomimic.bodies.registry import independent_joints
 from biomimic.bodies.scene import Body
-from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, finite_difference_qvel, site_poses
+from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, site_poses
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
-from biomimic.motion.quality import FOOT_BODIES, foot_heights
+from biomimic.motion.quality import foot_heights, has_feet
 from biomimic.motion.smpl import BODY_JOINTS, SMPLH_JOINTS, SMPLX_JOINTS
 
 
@@ -49,19 +49,10 @@ def random_motion(
         swing = amplitude * half * np.tanh(wave / 1.5)
         qpos[:, model.jnt_qposadr[j]] = np.clip(centre + swing, lo + 0.02 * half, hi - 0.02 * half)
     JointCouplings(model).apply(qpos)
-    has_feet = body.free_root and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, FOOT_BODIES["right"][0]) >= 0
-    if has_feet:
+    if has_feet(body):
         qpos[:, 2] -= foot_heights(model, qpos).min(axis=1)
-    return Motion(
-        fps=fps,
-        qpos=qpos,
-        qvel=finite_difference_qvel(model, qpos, fps),
-        joint_names=body.joint_names,
-        body=body.info.name,
-        site_names=[n for n, _ in body.info.mimic_sites],
-        site_pos=site_poses(model, qpos, body.mimic_site_ids)[0],
-        metadata={"name": f"random_{seed}", "source": "biomimic.motion.synthetic.random_motion", "seed": seed},
-    )
+    meta = {"name": f"random_{seed}", "source": "biomimic.motion.synthetic.random_motion", "seed": seed}
+    return Motion.from_poses(body, qpos, fps, meta)
 
 
 def site_markers(body: Body, motion: Motion, with_rotations: bool = True) -> MarkerSet:
@@ -185,13 +176,8 @@ def walk_variation(body: Body, seconds: float, fps: float, seed: int) -> Motion:
     turn = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
     for t in range(T):
         mujoco.mju_mulQuat(qpos[t, 3:7], turn, qpos[t, 3:7].copy())
-    return Motion(
-        fps=fps,
-        qpos=qpos,
-        qvel=finite_difference_qvel(body.model, qpos, fps),
-        joint_names=body.joint_names,
-        body=body.info.name,
-        metadata={"name": f"walk_{seed}", "tempo": tempo, "heading_rad": yaw, "seed": seed},
+    return Motion.from_poses(
+        body, qpos, fps, {"name": f"walk_{seed}", "tempo": tempo, "heading_rad": yaw, "seed": seed}
     )
 
 
