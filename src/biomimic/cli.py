@@ -126,25 +126,63 @@ class Gait:
     """Report folder (default: RUN/gait)."""
 
     def execute(self) -> None:
-        from biomimic.analysis.gait_eval import analyse, reference_cycles, rollout
-        from biomimic.analysis.gait_report import write_report
+        from biomimic.analysis.gait_report import gait_report
 
-        results, reference = {}, None
-        for terrain in ("level", "rough") if self.terrain == "both" else (self.terrain,):
-            trace, task = rollout(self.run, terrain, self.config)
-            if reference is None:
-                reference = reference_cycles(task.body.info.name, task.body.model, task.body.info.opensim_signs)
-            results[terrain] = analyse(trace, task, reference)
-        header = (
-            f"{self.run.name} ({self.config.episodes} episodes of {self.config.seconds:g} s, seed {self.config.seed})"
-        )
-        path = write_report(results, reference, self.out or self.run / "gait", header, self.run)
-        for terrain, r in results.items():
-            print(
-                f"{terrain}: {r['walked_full']}/{len(r['episodes'])} walked {self.config.seconds:g} s, "
-                f"mean survival {r['survival_s_mean']:.1f} s, speed {r['speed_m_s']:.2f} m/s"
-            )
+        terrains = ("level", "rough") if self.terrain == "both" else (self.terrain,)
+        path, results = gait_report(self.run, terrains, self.config, self.out or self.run / "gait")
+        _print_gait(results, self.config.seconds)
         print(f"written: {path}")
+
+
+def _print_gait(results: dict, seconds: float) -> None:
+    for terrain, r in results.items():
+        print(
+            f"{terrain}: {r['walked_full']}/{len(r['episodes'])} walked {seconds:g} s, "
+            f"mean survival {r['survival_s_mean']:.1f} s, speed {r['speed_m_s']:.2f} m/s"
+        )
+
+
+@dataclass
+class Demo:
+    """Walk the shipped policy on level and rough ground: a video and a gait report (about two
+    minutes on a laptop CPU)."""
+
+    out: Path = Path("demo")
+    policy: str = "legs22-walk"
+    episodes: int = 4
+    seconds: float = 8.0
+    video_seconds: float = 4.0
+
+    def execute(self) -> None:
+        import shutil
+
+        from biomimic.analysis.gait_eval import GaitEvalConfig
+        from biomimic.analysis.gait_report import gait_report
+        from biomimic.analysis.render import render
+        from biomimic.policies import shipped_policy
+
+        run = self.out / self.policy
+        shutil.copytree(shipped_policy(self.policy), run, dirs_exist_ok=True)
+        cfg = GaitEvalConfig(episodes=self.episodes, seconds=self.seconds)
+        path, results = gait_report(run, ("level", "rough"), cfg, self.out)
+        video = render(run, self.out / "walk.mp4", self.video_seconds, 480, 270, fps=25)
+        _print_gait(results, self.seconds)
+        print(f"written: {path}, {video}")
+
+
+@dataclass
+class ExportPolicy:
+    """Copy a run's config and latest policy (no optimizer state) into a small folder that every
+    run command reads, e.g. to ship it with the package."""
+
+    run: tyro.conf.Positional[Path]
+    out: tyro.conf.Positional[Path]
+    note: str = ""
+
+    def execute(self) -> None:
+        from biomimic.policies import export_policy
+
+        print(f"written: {export_policy(self.run, self.out, self.note)}")
 
 
 @dataclass
@@ -336,6 +374,8 @@ COMMANDS = {
     "render": Render,
     "plot": Plot,
     "gait": Gait,
+    "demo": Demo,
+    "export-policy": ExportPolicy,
     "bodies": Bodies,
     "bench": Bench,
     "bench-retarget": BenchRetarget,

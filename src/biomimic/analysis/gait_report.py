@@ -26,6 +26,37 @@ TITLES = {
 }
 
 
+# The thesis' first-cycle RMSE (degrees, right / left; its Table 4.1), for comparison.
+THESIS_RMSE = {"ankle_angle": (8.45, 12.97), "knee_angle": (9.87, 20.46), "hip_flexion": (9.38, 14.39)}
+
+
+def target_checks(results: dict[str, dict], reference_speed: float) -> list[str]:
+    """The gait study's acceptance figures, each with what was measured and whether it holds."""
+    lines = []
+    for label, r in results.items():
+        n = len(r["episodes"])
+        need = n if label == "level" else int(np.ceil(0.8 * n))
+        lines.append(f"- {label}: {r['walked_full']}/{n} episodes walk the full time (target {need}/{n}): "
+                     f"{'met' if r['walked_full'] >= need else 'not met'}")  # fmt: skip
+    level = results.get("level")
+    if level is not None:
+        speed = level["speed_m_s"]
+        ok = np.isfinite(speed) and abs(speed - reference_speed) <= 0.1 * reference_speed
+        lines.append(f"- level speed {_fmt(speed)} m/s vs reference {reference_speed:.2f} (within 10 %): "
+                     f"{'met' if ok else 'not met'}")  # fmt: skip
+        for joint, (right, _) in THESIS_RMSE.items():
+            row = level["rmse_deg"].get(joint)
+            if row is None:
+                continue
+            both = max(row["right_first_cycle"], row["left_first_cycle"])
+            diff = row["left_right_difference_first"]
+            ok = np.isfinite(both) and both < right and diff < 3.0
+            lines.append(f"- {TITLES[joint]}: first-cycle RMSE R {_fmt(row['right_first_cycle'])} / "
+                         f"L {_fmt(row['left_first_cycle'])} (target < {right} both sides), L-R {_fmt(diff)} "
+                         f"(target < 3): {'met' if ok else 'not met'}")  # fmt: skip
+    return lines
+
+
 def plot_angles(result: dict, reference: dict[str, np.ndarray], title: str, out: Path) -> Path:
     pct = np.linspace(0, 100, result["cycle_points"])
     fig, axes = plt.subplots(1, len(GAIT_JOINTS), figsize=(16, 3.6))
@@ -72,10 +103,19 @@ def _fmt(x: float, digits: int = 2) -> str:
     return "–" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"
 
 
-def write_report(results: dict[str, dict], reference: dict, out_dir: Path, header: str, run_dir: Path | None) -> Path:
+def write_report(
+    results: dict[str, dict],
+    reference: dict,
+    out_dir: Path,
+    header: str,
+    run_dir: Path | None,
+    reference_speed: float | None = None,
+) -> Path:
     """`results`: {label (e.g. 'level', 'rough'): analyse() output}."""
     out_dir.mkdir(parents=True, exist_ok=True)
     lines = [f"# Gait report: {header}", ""]
+    if reference_speed is not None:
+        lines += ["## Against the study's targets", "", *target_checks(results, reference_speed), ""]
     lines += ["## Survival and spatio-temporal figures", ""]
     lines += [
         "| terrain | episodes walking the full time | mean survival (s) | gait cycles (right, mean) "
@@ -93,13 +133,14 @@ def write_report(results: dict[str, dict], reference: dict, out_dir: Path, heade
         lines += ["", f"## Joint angles, {label}", "", f"![joint angles]({png.name})", ""]
         lines += [
             "| joint | RMSE right, first cycle (deg) | left, first cycle | left-right difference "
-            "| right, all cycles | left, all cycles |",
-            "|---|---|---|---|---|---|",
+            "| right, all cycles | left, all cycles | thesis, first cycle R / L |",
+            "|---|---|---|---|---|---|---|",
         ]
         for joint, row in r["rmse_deg"].items():
             cells = ("right_first_cycle", "left_first_cycle", "left_right_difference_first")
             cells += ("right_all_cycles", "left_all_cycles")
-            lines.append(f"| {TITLES[joint]} | " + " | ".join(_fmt(row[c]) for c in cells) + " |")
+            thesis = "{} / {}".format(*THESIS_RMSE[joint]) if joint in THESIS_RMSE else "–"
+            lines.append(f"| {TITLES[joint]} | " + " | ".join(_fmt(row[c]) for c in cells) + f" | {thesis} |")
         lines += ["", "| joint work per cycle (J) | positive | negative |", "|---|---|---|"]
         for joint, w in r["joint_work_j_per_cycle"].items():
             lines.append(f"| {joint} | {_fmt(w['positive'])} | {_fmt(w['negative'])} |")
@@ -139,3 +180,21 @@ def write_report(results: dict[str, dict], reference: dict, out_dir: Path, heade
     path = out_dir / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def gait_report(
+    run_dir: Path, terrains: tuple[str, ...], cfg, out_dir: Path, progress: bool = True
+) -> tuple[Path, dict]:
+    """Roll the run's policy out on each terrain, analyse, and write the report to `out_dir`."""
+    from biomimic.analysis.gait_eval import analyse, reference_cycles, rollout
+    from biomimic.motion.library import load_motion
+
+    results, reference = {}, None
+    for terrain in terrains:
+        trace, task = rollout(Path(run_dir), terrain, cfg, progress)
+        if reference is None:
+            reference = reference_cycles(task.body.info.name, task.body.model, task.body.info.opensim_signs)
+        results[terrain] = analyse(trace, task, reference)
+    header = f"{Path(run_dir).name} ({cfg.episodes} episodes of {cfg.seconds:g} s, seed {cfg.seed})"
+    speed = float(load_motion("walk", task.body.info.name).metadata.get("speed_m_s", float("nan")))
+    return write_report(results, reference, out_dir, header, Path(run_dir), speed), results

@@ -172,9 +172,15 @@ class Retargeter:
 
     # --- IK ------------------------------------------------------------------------------
     def _frame_tasks(self, names: list[str], weights: np.ndarray, with_rotation: bool) -> list[mink.FrameTask]:
+        """One task per target; orientation only for the body's own sites (sole pins are points)."""
         ori = self.cfg.orientation_cost if with_rotation else 0.0
         return [
-            mink.FrameTask(n, "site", position_cost=self.cfg.position_cost * w, orientation_cost=ori * w)
+            mink.FrameTask(
+                n,
+                "site",
+                position_cost=self.cfg.position_cost * w,
+                orientation_cost=ori if n in self.site_names else 0.0,
+            )
             for n, w in zip(names, weights, strict=True)
         ]
 
@@ -359,8 +365,6 @@ class Retargeter:
     def fix_ground(self, qpos: np.ndarray) -> np.ndarray:
         """Move the root vertically: the lower foot touches z = 0 in stance, no foot goes below."""
         heights = foot_heights(self.model, qpos).min(axis=1)  # lowest point of either foot
-        speed = np.zeros_like(heights)
-        speed[1:] = np.linalg.norm(np.diff(qpos[:, :2], axis=0), axis=1) * self.fps
         support = heights < np.percentile(heights, 20) + self.cfg.stance_height
         dz = np.where(support, -heights, np.nan)
         t = np.arange(len(dz))

@@ -1,0 +1,39 @@
+"""`biomimic gait` and `biomimic demo` end to end on the shipped policy (short episodes)."""
+
+import json
+import shutil
+
+from biomimic.analysis.gait_eval import GaitEvalConfig
+from biomimic.analysis.gait_report import gait_report
+from biomimic.cli import main
+from biomimic.policies import shipped_policies, shipped_policy
+
+
+def test_a_shipped_policy_is_a_run_folder():
+    assert "legs22-walk" in shipped_policies()
+    path = shipped_policy("legs22-walk")
+    assert (path / "config.json").is_file() and (path / "checkpoints" / "latest.pt").is_file()
+
+
+def test_gait_report_on_both_terrains(tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(shipped_policy("legs22-walk"), run)
+    path, results = gait_report(
+        run, ("level", "rough"), GaitEvalConfig(episodes=2, seconds=2.0), tmp_path / "gait", False
+    )
+    text = path.read_text()
+    for heading in ("Survival", "Joint angles, level", "Joint angles, rough", "Muscle activation", "Learning curves"):
+        assert heading in text
+    for png in ("angles_level.png", "angles_rough.png", "activation.png", "learning_curves.png"):
+        assert (tmp_path / "gait" / png).stat().st_size > 1000
+    saved = json.loads((tmp_path / "gait" / "gait.json").read_text())
+    assert set(saved) == {"level", "rough"} and len(saved["level"]["episodes"]) == 2
+    assert all(0 < ep["survival_s"] <= 2.0 for ep in saved["rough"]["episodes"])
+    assert set(results["level"]["activation"]) == set(results["rough"]["activation"])
+
+
+def test_demo_writes_a_video_and_a_report(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--episodes", "2", "--seconds", "1", "--video-seconds", "0.4"]) == 0
+    assert (out / "report.md").is_file() and (out / "walk.mp4").stat().st_size > 1000
+    assert "level:" in capsys.readouterr().out
