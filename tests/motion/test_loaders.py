@@ -303,3 +303,23 @@ def test_two_person_smplx(tmp_path, smplx_model):
     b = load_smplx(path, model_path=str(smplx_model), person=1)
     np.testing.assert_allclose(b.positions - a.positions, np.broadcast_to([1.0, 0, 0], a.positions.shape), atol=1e-12)
     assert b.metadata["person"] == 1
+
+
+def test_opensim_sto_states_file(tmp_path, legs22):
+    import mujoco
+
+    sto = tmp_path / "states.sto"
+    sto.write_text(
+        "version=1\nnRows=3\nnColumns=3\ninDegrees=no\nendheader\n"
+        "time\tankle_angle_l\thip_adduction_l\n0.0\t0.1\t0.05\n0.005\t0.12\t0.05\n0.01\t0.14\t0.05\n"
+    )
+    m = load_opensim(sto, legs22)
+    model = legs22.model
+    ankle = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "ankle_angle_l")]
+    add = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "hip_adduction_l")]
+    assert m.fps == pytest.approx(200.0)
+    np.testing.assert_allclose(m.qpos[:, ankle], [0.1, 0.12, 0.14])
+    np.testing.assert_allclose(m.qpos[:, add], -0.05)  # legs22's left adduction axis points the other way
+    sto.write_text("version=1\ninDegrees=no\ntime\tankle_angle_l\n0\t0.1\n")
+    with pytest.raises(MotionFormatError, match="no 'endheader' line"):
+        load_opensim(sto, legs22)
