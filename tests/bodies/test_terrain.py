@@ -36,3 +36,11 @@ def test_feet_collide_with_the_height_field():
         if hfield in (c.geom1, c.geom2) and {m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]} & feet
     ]
     assert touching
+
+
+def test_optional_slope_rises_after_the_flat_start():
+    t = RoughTerrain(max_height=0.0, slope=0.05, length=10.0, flat_start=2.0, seed=0)
+    h = t.heights() * t.top
+    x = np.linspace(0, t.length, h.shape[1])
+    np.testing.assert_allclose(h[0], 0.05 * np.clip(x - 2.0, 0, None), atol=1e-9)
+    assert load_body("legs22", t).model.hfield_size[0][2] == np.float64(t.top) == 0.4

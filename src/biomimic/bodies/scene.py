@@ -44,9 +44,24 @@ class RoughTerrain(Floor):
     bump_size: float = 0.4  # metres between random control points
     flat_start: float = 2.0
     seed: int = 0
+    slope: float = 0.0
+    """Optional incline after the flat start (rise per metre along +x; negative: downhill is not
+    supported, the ground cannot go below the floor)."""
+
+    @property
+    def top(self) -> float:
+        """Highest point of the terrain (m): the height field's elevation scale."""
+        return self.max_height + max(0.0, self.slope) * max(0.0, self.length - self.flat_start)
 
     def heights(self) -> np.ndarray:
-        """(nrow along y, ncol along x) heights in [0, 1], to be scaled by `max_height`."""
+        """(nrow along y, ncol along x) heights in [0, 1], to be scaled by `top`."""
+        bumps = self._bumps()
+        x = np.linspace(0.0, self.length, bumps.shape[1])
+        incline = max(0.0, self.slope) * np.clip(x - self.flat_start, 0.0, None)
+        return (self.max_height * bumps + incline[None, :]) / max(self.top, 1e-9)
+
+    def _bumps(self) -> np.ndarray:
+        """Smooth random bumps in [0, 1], zero over the flat start."""
         rng = np.random.default_rng(self.seed)
         ncol, nrow = int(self.length / self.resolution) + 1, int(self.width / self.resolution) + 1
         coarse = rng.random((int(self.width / self.bump_size) + 2, int(self.length / self.bump_size) + 2))
@@ -71,7 +86,7 @@ def _add_terrain(spec: mujoco.MjSpec, terrain: RoughTerrain) -> None:
     heights = terrain.heights()
     spec.add_hfield(
         name="terrain",
-        size=[terrain.length / 2, terrain.width / 2, terrain.max_height, 0.05],
+        size=[terrain.length / 2, terrain.width / 2, terrain.top, 0.05],
         nrow=heights.shape[0],
         ncol=heights.shape[1],
         userdata=heights.ravel().tolist(),

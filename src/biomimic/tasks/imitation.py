@@ -58,6 +58,8 @@ class ImitationConfig:
     terrain_height: float = 0.06
     """Rough terrain: largest height offset (m)."""
     terrain_seed: int = 0
+    terrain_slope: float = 0.0
+    """Rough terrain: optional incline after the flat start (rise per metre)."""
     num_envs: int = 128
     nthread: int = 0
     """MuJoCo threads (0: all cores)."""
@@ -76,11 +78,11 @@ class ImitationConfig:
     seed: int = 0
 
 
-def terrain_floor(terrain: str, height: float, seed: int) -> Floor | None:
+def terrain_floor(terrain: str, height: float, seed: int, slope: float = 0.0) -> Floor | None:
     if terrain == "level":
         return None
     if terrain == "rough":
-        return RoughTerrain(max_height=height, seed=seed)
+        return RoughTerrain(max_height=height, seed=seed, slope=slope)
     raise ValueError(f"terrain must be 'level' or 'rough', got {terrain!r}")
 
 
@@ -94,7 +96,8 @@ class Frame(NamedTuple):
 class ImitationTask:
     def __init__(self, cfg: ImitationConfig, sim: Simulator | None = None, body: Body | None = None):
         self.cfg = cfg
-        self.body = body or load_body(cfg.body, terrain_floor(cfg.terrain, cfg.terrain_height, cfg.terrain_seed))
+        floor = terrain_floor(cfg.terrain, cfg.terrain_height, cfg.terrain_seed, cfg.terrain_slope)
+        self.body = body or load_body(cfg.body, floor)
         model = self.body.model
         self.sim = sim or MujocoCPUSimulator(
             model,
