@@ -24,5 +24,9 @@ class RunningNormalizer(nn.Module):
         self.var = (self.var * self.count + batch_var * n + delta.square() * self.count * n / total) / total
         self.count = total
 
+    def inverse(self, x: torch.Tensor) -> torch.Tensor:
+        """Raw observations back from normalized ones (exact inside the clip range)."""
+        return x * torch.sqrt(self.var + self.eps) + self.mean
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return ((x - self.mean) / torch.sqrt(self.var + self.eps)).clamp(-self.clip, self.clip)

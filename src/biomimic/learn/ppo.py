@@ -34,6 +34,9 @@ class PPOConfig:
     blocks: int = 2
     init_log_std: float = -1.0
     normalize_obs: bool = True
+    symmetry_coef: float = 0.0
+    """Weight of the mirror-symmetry loss |mu(s) - M_a mu(M_s s)|^2 on the policy mean (needs a
+    bilateral walking body; see tasks/symmetry.py). 0: off."""
 
 
 @dataclass
@@ -53,6 +56,18 @@ class PPO:
         self.normalizer = RunningNormalizer(obs_dim)
         self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.learning_rate, eps=1e-5)
         self.learning_rate = cfg.learning_rate
+        self.mirrors = None  # (observation mirror, action mirror), set for the symmetry loss
+
+    def set_mirrors(self, obs_mirror, act_mirror) -> None:
+        self.mirrors = (obs_mirror, act_mirror)
+
+    def symmetry_loss(self, nobs: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+        """Mean squared gap between the policy's mean action and the mirror of its mean action on
+        the mirrored observation (mirrored as raw observations, then normalized)."""
+        obs_m, act_m = self.mirrors
+        raw = self.normalizer.inverse(nobs) if self.cfg.normalize_obs else nobs
+        mirrored_mean = self.agent.actor(self.normalize(obs_m(raw)))
+        return (mean - act_m(mirrored_mean)).square().mean()
 
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:
         return self.normalizer(obs) if self.cfg.normalize_obs else obs
@@ -119,6 +134,10 @@ class PPO:
                 )
                 entropy = dist.entropy().sum(-1).mean()
                 loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                if cfg.symmetry_coef > 0 and self.mirrors is not None:
+                    symmetry = self.symmetry_loss(obs[idx], dist.mean)
+                    loss = loss + cfg.symmetry_coef * symmetry
+                    stats["symmetry_loss"] = stats.get("symmetry_loss", 0.0) + symmetry.item()
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(self.agent.parameters(), cfg.max_grad_norm)

@@ -110,6 +110,10 @@ class Trainer:
         self.terrain_height = self._curriculum_height()
         self.task: ImitationTask = make_task(self._task_config())
         self.ppo = PPO(self.task.obs_dim, self.task.act_dim, cfg.ppo)
+        if cfg.ppo.symmetry_coef > 0:
+            from biomimic.tasks.symmetry import task_mirrors
+
+            self.ppo.set_mirrors(*task_mirrors(self.task))  # terrains change, the layout does not
         if cfg.init_from and not resume:
             start = load_checkpoint(Path(cfg.init_from))
             if (start["obs_dim"], start["act_dim"]) != (self.task.obs_dim, self.task.act_dim):
