@@ -35,7 +35,7 @@ def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
         "rng": state["rng"],
     }
     atomic_torch_save(slim, out / "checkpoints" / LATEST)
-    info = {"exported_from": str(run_dir), "global_step": state["global_step"], "note": note}
+    info = {"exported_from": Path(run_dir).name, "global_step": state["global_step"], "note": note}
     (out / "policy.json").write_text(json.dumps(info, indent=2))
     if (Path(run_dir) / "metrics.csv").is_file():
         shutil.copy(Path(run_dir) / "metrics.csv", out / "metrics.csv")
