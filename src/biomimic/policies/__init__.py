@@ -28,7 +28,9 @@ def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
     """Copy a run's config and latest policy (actor, critic, normalizer; no optimizer) to `out`."""
     state = load_checkpoint(run_dir)
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copy(Path(run_dir) / "config.json", out / "config.json")
+    config = json.loads((Path(run_dir) / "config.json").read_text())
+    config["runs_dir"] = "runs"  # not the exporting machine's folder
+    (out / "config.json").write_text(json.dumps(config, indent=2))
     slim = {
         "ppo": {k: state["ppo"][k] for k in ("agent", "normalizer", "learning_rate")},
         **{k: state[k] for k in ("global_step", "iteration", "obs_dim", "act_dim")},
