@@ -37,3 +37,19 @@ def test_demo_writes_a_video_and_a_report(tmp_path, capsys):
     assert main(["demo", "--out", str(out), "--episodes", "2", "--seconds", "1", "--video-seconds", "0.4"]) == 0
     assert (out / "report.md").is_file() and (out / "walk.mp4").stat().st_size > 1000
     assert "level:" in capsys.readouterr().out
+
+
+def test_export_policy_writes_a_small_run_folder(tmp_path):
+    from biomimic.learn.checkpoint import load_checkpoint
+    from biomimic.learn.train import TrainConfig, load_run_config, train
+    from biomimic.policies import export_policy
+    from biomimic.tasks.imitation import ImitationConfig
+
+    cfg = TrainConfig(task=ImitationConfig(num_envs=4, nthread=1), runs_dir=str(tmp_path), run_name="r", progress=False)
+    cfg.ppo.total_steps, cfg.ppo.rollout_steps = 4 * 16, 16
+    run = train(cfg)
+    out = export_policy(run, tmp_path / "shipped", note="test")
+    state = load_checkpoint(out)
+    assert "optimizer" not in state["ppo"] and state["global_step"] == 64
+    assert load_run_config(out).runs_dir == "runs"
+    assert json.loads((out / "policy.json").read_text())["exported_from"] == "r"
