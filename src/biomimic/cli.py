@@ -144,8 +144,8 @@ def _print_gait(results: dict, seconds: float) -> None:
 
 @dataclass
 class Demo:
-    """Walk the shipped policy on level and rough ground: a video and a gait report (about two
-    minutes on a laptop CPU)."""
+    """Walk the shipped policy on level and rough ground: a video and a gait report (well under
+    two minutes on 2 CPU cores)."""
 
     out: Path = Path("demo")
     policy: str = "legs22-walk"
