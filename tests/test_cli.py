@@ -38,3 +38,9 @@ def test_bad_motion_file_is_a_clear_error(tmp_path):
     bad.write_bytes(b"nope")
     result = _run("motion-info", str(bad))
     assert result.returncode == 2 and "not a readable .npz" in result.stderr
+
+
+def test_a_setting_with_no_meaning_is_a_clear_error(tmp_path):
+    result = _run("train", "--task.sampling", "sometimes", "--runs-dir", str(tmp_path), "--no-progress")
+    assert result.returncode == 2
+    assert "sampling must be one of" in result.stderr and "Traceback" not in result.stderr

@@ -16,3 +16,8 @@ class MotionFormatError(BioMimicError, ValueError):
 
 class CheckpointError(BioMimicError, RuntimeError):
     """A run folder or checkpoint that cannot be loaded or resumed."""
+
+
+class ConfigError(BioMimicError, ValueError):
+    """A setting with no meaning: an unknown mode, recipe or preset, or a combination that cannot
+    work (e.g. a symmetry loss on a body with no left and right)."""

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from biomimic.motion.signals import runs
+
 CYCLE_POINTS = 101
 
 
@@ -40,22 +42,11 @@ def detect_events(
         contact[t] = state
     min_len = max(1, int(round(min_phase_s / dt)))
     for value in (False, True):  # drop short swings, then short contacts
-        runs = _runs(contact)
-        for start, end, v in runs:
+        for start, end, v in runs(contact):
             if v == value and end - start < min_len and start > 0 and end < len(contact):
                 contact[start:end] = not value
     edges = np.diff(contact.astype(np.int8))
     return GaitEvents(np.flatnonzero(edges == 1) + 1, np.flatnonzero(edges == -1) + 1, contact)
-
-
-def _runs(flags: np.ndarray) -> list[tuple[int, int, bool]]:
-    """(start, end, value) of each run of equal values."""
-    if len(flags) == 0:
-        return []
-    change = np.flatnonzero(np.diff(flags.astype(np.int8))) + 1
-    starts = np.concatenate([[0], change])
-    ends = np.concatenate([change, [len(flags)]])
-    return [(int(a), int(b), bool(flags[a])) for a, b in zip(starts, ends, strict=True)]
 
 
 def cycles(heel_strikes: np.ndarray) -> list[tuple[int, int]]:

@@ -12,6 +12,7 @@ Either takes `--recipe thesis` for the thesis' own formulation.
 
 from __future__ import annotations
 
+from biomimic.errors import ConfigError
 from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig
 from biomimic.tasks.imitation import GaitOptions, ImitationConfig
@@ -31,4 +32,4 @@ def preset(name: str, recipe: str = "tracking") -> TrainConfig:
         task = ImitationConfig(body="legs22", motion="walk", gait=gait, terrain="rough")
         ppo = PPOConfig(total_steps=6_000_000, symmetry_coef=symmetry)
         return TrainConfig(task=task, ppo=ppo, terrain_curriculum=(0.02, 0.04, 0.06))
-    raise ValueError(f"unknown preset {name!r}; presets: {', '.join(PRESETS)}")
+    raise ConfigError(f"unknown preset {name!r}; presets: {', '.join(PRESETS)}")

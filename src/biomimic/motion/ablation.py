@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from biomimic.errors import ConfigError
 from biomimic.motion.dataset import SourceOptions
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.retarget import RetargetConfig
@@ -112,7 +113,7 @@ def run_ablation(cfg: AblationConfig) -> dict:
     body = load_body(cfg.body)
     clips = _clips(cfg, body)
     if not clips:
-        raise ValueError(f"{cfg.src}: no point-based clips (BVH, C3D, SMPL) to retarget")
+        raise ConfigError(f"{cfg.src}: no point-based clips (BVH, C3D, SMPL) to retarget")
     per_clip = {name: {} for name in VARIANTS}
     with tqdm(total=len(VARIANTS) * len(clips), desc="ablation", unit="clip") as bar:
         for variant, flags in VARIANTS.items():

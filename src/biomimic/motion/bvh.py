@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from biomimic.errors import MotionFormatError
+from biomimic.motion.kinematics import axis_rotation
 from biomimic.motion.markers import MarkerSet
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -29,17 +30,6 @@ class _Joint:
     offset: np.ndarray
     channels: list[str] = field(default_factory=list)
     channel_start: int = 0
-
-
-def _axis_rotation(axis: str, angle: np.ndarray) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    one, zero = np.ones_like(angle), np.zeros_like(angle)
-    rows = {
-        "X": [one, zero, zero, zero, c, -s, zero, s, c],
-        "Y": [c, zero, s, zero, one, zero, -s, zero, c],
-        "Z": [c, -s, zero, s, c, zero, zero, zero, one],
-    }[axis]
-    return np.stack(rows, axis=-1).reshape(angle.shape + (3, 3))
 
 
 class _Parser:
@@ -177,7 +167,7 @@ def load_bvh(path: str | os.PathLike, unit: str = "cm", up_axis: str = "y") -> M
             if ch.endswith("position"):
                 translation[:, "XYZ".index(axis)] = value
             else:
-                local_rot = local_rot @ _axis_rotation(axis, np.deg2rad(value))
+                local_rot = local_rot @ axis_rotation("XYZ".index(axis), np.deg2rad(value))
         if joint.parent < 0:
             rot[:, j], pos[:, j] = local_rot, translation
         else:

@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from biomimic.bodies import load_body
+from biomimic.errors import ConfigError
 from biomimic.motion.kinematics import apply_joint_equalities, site_positions
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import contact_quality, foot_heights
@@ -148,7 +149,7 @@ def build_walk(
     body = load_body(body_name)
     model = body.model
     if not body.free_root:
-        raise ValueError(f"body {body_name!r} has no free root; walking needs one")
+        raise ConfigError(f"body {body_name!r} has no free root; walking needs one")
     table = load_gait_table()
     source_rate = estimate_sample_rate(table)
     n_source = len(table["pelvis_vel_X"])

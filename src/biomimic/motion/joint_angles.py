@@ -18,7 +18,7 @@ import numpy as np
 
 from biomimic.bodies.scene import Body
 from biomimic.errors import MotionFormatError
-from biomimic.motion.kinematics import SCALAR_JOINTS, apply_joint_equalities
+from biomimic.motion.kinematics import SCALAR_JOINTS, apply_joint_equalities, axis_rotation
 from biomimic.motion.motion import Motion
 
 PELVIS_ROTATIONS = ("pelvis_tilt", "pelvis_list", "pelvis_rotation")  # about OpenSim z, x, y, in order
@@ -146,7 +146,7 @@ def table_to_motion(
         angles = [
             (np.deg2rad(table[c]) if in_degrees else table[c]) if c in table else np.zeros(T) for c in PELVIS_ROTATIONS
         ]
-        R = _rot(2, angles[0]) @ _rot(0, angles[1]) @ _rot(1, angles[2])
+        R = axis_rotation(2, angles[0]) @ axis_rotation(0, angles[1]) @ axis_rotation(1, angles[2])
         world = W @ R @ W.T
         for t in range(T):
             mujoco.mju_mat2Quat(qpos[t, 3:7], world[t].ravel())
@@ -165,15 +165,6 @@ def table_to_motion(
     apply_joint_equalities(model, qpos)
     metadata = {"format": source_format, "source": str(path), "mapped_columns": used, "dropped_columns": unknown}
     return Motion.from_poses(body, qpos, rate, metadata)
-
-
-def _rot(axis: int, angle: np.ndarray) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    R = np.zeros(angle.shape + (3, 3))
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    R[..., axis, axis] = 1.0
-    R[..., i, i], R[..., i, j], R[..., j, i], R[..., j, j] = c, -s, s, c
-    return R
 
 
 def load_opensim(path: str | os.PathLike, body: Body, fps: float | None = None, strict: bool = False) -> Motion:

@@ -9,6 +9,16 @@ import numpy as np
 SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_SLIDE), int(mujoco.mjtJoint.mjJNT_HINGE))
 
 
+def axis_rotation(axis: int, angle: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations by `angle` (rad) about coordinate axis `axis` (0: x, 1: y, 2: z)."""
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.zeros(np.shape(angle) + (3, 3))
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    R[..., axis, axis] = 1.0
+    R[..., i, i], R[..., i, j], R[..., j, i], R[..., j, j] = c, -s, s, c
+    return R
+
+
 class JointCouplings:
     """Every joint driven by an active joint-equality constraint, evaluated for a batch of poses.
 

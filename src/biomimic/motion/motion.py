@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from biomimic.errors import MotionFormatError
+from biomimic.motion.signals import resample_grid
 
 SCHEMA_VERSION = 1
 _REQUIRED = ("schema_version", "fps", "qpos", "qvel", "joint_names", "body", "metadata")
@@ -200,11 +201,11 @@ class Motion:
                 src_sites = np.concatenate([self.site_pos, self.site_pos[:1] + self.loop_offset])
             n_out = max(2, int(round(self.num_frames * fps / self.fps)))
             t = np.arange(n_out) * self.num_frames / n_out
+            i0 = np.minimum(np.floor(t).astype(int), src_qpos.shape[0] - 2)
+            w = (t - i0)[:, None]
         else:
-            n_out = max(2, int(np.floor((self.num_frames - 1) * fps / self.fps + 1e-9)) + 1)
-            t = np.arange(n_out) * self.fps / fps  # fractional source frame
-        i0 = np.minimum(np.floor(t).astype(int), src_qpos.shape[0] - 2)
-        w = (t - i0)[:, None]
+            i0, w, n_out = resample_grid(self.num_frames, self.fps, fps)
+            w = w[:, None]
         qpos = np.empty((n_out, self.qpos.shape[1]))
         dq = np.empty(model.nv)
         for k in range(n_out):

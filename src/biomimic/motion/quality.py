@@ -230,6 +230,7 @@ def retarget_quality(
     thresholds: QualityThresholds | None = None,
     has_feet: bool = True,
     forward_axis=(0.0, -1.0, 0.0),
+    qvel: np.ndarray | None = None,
 ) -> RetargetQuality:
     """The per-clip report: `site_pos` (T, S, 3) are the body's mimic sites, `targets` the
     MarkerSet (named by mimic site) the IK tracked."""
@@ -243,7 +244,7 @@ def retarget_quality(
         floating = float(max(0.0, heights.min(axis=1).max()))
         skate = foot_skate(model, qpos, fps, forward_axis, th.contact_height_m)
     hinges = [j for j in independent_joints(model) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
-    qvel = finite_difference_qvel(model, qpos, fps)
+    qvel = finite_difference_qvel(model, qpos, fps) if qvel is None else qvel
     q = RetargetQuality(
         frames=int(qpos.shape[0]),
         joint_limit_violation_rate=joint_limit_violation_rate(model, qpos, th.joint_limit_tolerance),

@@ -25,6 +25,7 @@ from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, site_poses
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import QualityThresholds, foot_heights, has_feet, retarget_quality
+from biomimic.motion.signals import resample_grid, smooth, true_runs
 from biomimic.motion.site_maps import SiteMap
 from biomimic.motion.stance_ik import ik_model as sole_site_model
 
@@ -119,10 +120,8 @@ def resample_markers(markers: MarkerSet, fps: float) -> MarkerSet:
     """Linear interpolation of positions; rotations interpolated and re-orthonormalized."""
     if abs(fps - markers.fps) < 1e-9:
         return markers
-    n = max(2, int(np.floor((markers.num_frames - 1) * fps / markers.fps + 1e-9)) + 1)
-    t = np.arange(n) * markers.fps / fps
-    i0 = np.minimum(np.floor(t).astype(int), markers.num_frames - 2)
-    w = (t - i0)[:, None, None]
+    i0, w, _ = resample_grid(markers.num_frames, markers.fps, fps)
+    w = w[:, None, None]
     pos = (1 - w) * markers.positions[i0] + w * markers.positions[i0 + 1]
     rot = None
     if markers.rotations is not None:
@@ -350,7 +349,7 @@ class Retargeter:
         pins[..., 2] = 0.0
         weights = np.zeros((T, P))
         for k in range(P):
-            for a, b in _segments(contact[:, k]):
+            for a, b in true_runs(contact[:, k]):
                 if b - a >= 3:
                     pins[a:b, k, :2] = soles[a:b, k, :2].mean(axis=0)
                     weights[a:b, k] = self.cfg.contact_cost
@@ -370,7 +369,7 @@ class Retargeter:
         t = np.arange(len(dz))
         ok = np.isfinite(dz)
         dz = np.interp(t, t[ok], dz[ok]) if ok.any() else -heights
-        dz = _smooth(dz, 2.0)
+        dz = smooth(dz, 2.0)
         dz = np.maximum(dz, -heights)  # never through the floor
         out = qpos.copy()
         out[:, 2] += dz
@@ -412,20 +411,6 @@ class Retargeter:
         motion = Motion.from_poses(self.body, qpos, self.fps, metadata)
         motion.metadata["quality"] = retarget_quality(
             self.model, qpos, self.fps, motion.site_pos, targets, self.site_names, self.thresholds,
-            self.has_feet, self.forward_axis,
+            self.has_feet, self.forward_axis, motion.qvel,
         ).as_dict()  # fmt: skip
         return motion
-
-
-def _segments(flags: np.ndarray) -> list[tuple[int, int]]:
-    """[start, end) runs of True."""
-    padded = np.concatenate([[False], flags, [False]])
-    edges = np.flatnonzero(np.diff(padded.astype(int)))
-    return list(zip(edges[::2], edges[1::2], strict=True))
-
-
-def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
-    radius = int(3 * sigma)
-    k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
-    k /= k.sum()
-    return np.convolve(np.pad(x, radius, mode="edge"), k, mode="valid")

@@ -17,6 +17,7 @@ import numpy as np
 
 from biomimic.bodies.registry import independent_joints
 from biomimic.bodies.scene import Body
+from biomimic.errors import ConfigError
 from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, site_poses
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
@@ -193,7 +194,7 @@ def write_clips(
     from biomimic.bodies import load_body
 
     if kind not in CLIP_KINDS:
-        raise ValueError(f"kind must be one of {CLIP_KINDS}, got {kind!r}")
+        raise ConfigError(f"kind must be one of {CLIP_KINDS}, got {kind!r}")
     body = load_body(body_name)
     out = Path(out)
     paths = []

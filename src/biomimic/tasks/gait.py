@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import torch
 
+from biomimic.errors import ConfigError
 from biomimic.sim import SimState
 from biomimic.tasks.geometry import to_frame
 from biomimic.tasks.imitation import Frame, ImitationConfig, ImitationTask
@@ -43,12 +44,12 @@ def quat_error(q_sim: torch.Tensor, q_ref: torch.Tensor) -> torch.Tensor:
 class GaitTask(ImitationTask):
     def __init__(self, cfg: ImitationConfig, **kwargs):
         if cfg.gait.recipe not in RECIPES:
-            raise ValueError(f"gait recipe must be one of {RECIPES}, got {cfg.gait.recipe!r}")
+            raise ConfigError(f"gait recipe must be one of {RECIPES}, got {cfg.gait.recipe!r}")
         self.recipe = cfg.gait.recipe
         self._prev_root_vel = None
         super().__init__(cfg, **kwargs)
 
-    def _setup_gait(self) -> None:
+    def _setup(self) -> None:
         """Indices and constants, once the body and reference exist."""
         model = self.body.model
         joints = [model.joint(n) for n in THESIS_JOINTS]
@@ -63,8 +64,6 @@ class GaitTask(ImitationTask):
         self.fall_height = self.cfg.gait.fall_height_fraction * float(frames.qpos[:, 2].mean())
 
     def reset(self) -> torch.Tensor:
-        if not hasattr(self, "fall_height"):
-            self._setup_gait()
         self._prev_root_vel = None
         return super().reset()
 

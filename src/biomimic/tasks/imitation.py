@@ -19,6 +19,7 @@ import torch
 
 from biomimic.bodies import Body, load_body
 from biomimic.bodies.scene import Floor, RoughTerrain
+from biomimic.errors import ConfigError
 from biomimic.motion.library import load_motions
 from biomimic.sim import MujocoCPUSimulator, SimState, Simulator
 from biomimic.tasks.geometry import heading_rotation, quat_to_mat, rotation_angle, to_frame
@@ -83,7 +84,7 @@ def terrain_floor(terrain: str, height: float, seed: int, slope: float = 0.0) ->
         return None
     if terrain == "rough":
         return RoughTerrain(max_height=height, seed=seed, slope=slope)
-    raise ValueError(f"terrain must be 'level' or 'rough', got {terrain!r}")
+    raise ConfigError(f"terrain must be 'level' or 'rough', got {terrain!r}")
 
 
 class Frame(NamedTuple):
@@ -136,7 +137,11 @@ class ImitationTask:
         self.prev_action = torch.zeros(n, self.act_dim, device=self.device)
         self.prev_rel = torch.zeros(n, len(self.body.mimic_site_ids), 3, device=self.device)
         self.episode_return = torch.zeros(n, device=self.device)
+        self._setup()
         self.obs_dim = self.reset().shape[1]
+
+    def _setup(self) -> None:
+        """Hook for subclasses: runs once the body, simulator and reference exist, before the first reset."""
 
     # --- frames ---------------------------------------------------------------------------
     def _frame(self, qpos: torch.Tensor, site_pos: torch.Tensor) -> Frame:

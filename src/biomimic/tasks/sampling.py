@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import torch
 
+from biomimic.errors import ConfigError
+
 SAMPLING_MODES = ("adaptive", "uniform")
 
 
@@ -23,7 +25,7 @@ class ClipSampler:
         generator: torch.Generator | None = None,
     ):
         if mode not in SAMPLING_MODES:
-            raise ValueError(f"sampling must be one of {SAMPLING_MODES}, got {mode!r}")
+            raise ConfigError(f"sampling must be one of {SAMPLING_MODES}, got {mode!r}")
         self.mode = mode
         self.floor = floor
         self.smoothing = smoothing

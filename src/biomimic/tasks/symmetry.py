@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 import torch
 
+from biomimic.errors import ConfigError
 from biomimic.motion.kinematics import SCALAR_JOINTS
 
 
@@ -76,7 +77,7 @@ def swap(names: list[str]) -> Mirror:
     try:
         index = [where[partner(n)] for n in names]
     except KeyError as exc:
-        raise ValueError(f"no mirror partner for {exc.args[0]!r}") from None
+        raise ConfigError(f"no mirror partner for {exc.args[0]!r}") from None
     return Mirror.of(index, np.ones(len(names)))
 
 
@@ -89,7 +90,7 @@ class BodyMirror:
         lateral = np.cross([0.0, 0.0, 1.0], fwd)
         self.M = np.eye(3) - 2.0 * np.outer(lateral, lateral)
         if not np.allclose(np.abs(self.M), np.eye(3)):
-            raise ValueError("mirroring needs the body's lateral axis along a coordinate axis")
+            raise ConfigError("mirroring needs the body's lateral axis along a coordinate axis")
         self.vector_sign = np.diag(self.M).copy()  # proper vectors in the body frame
         self.pseudo_sign = -self.vector_sign  # angular velocities in the body frame
         self.heading_sign = np.array([1.0, -1.0, 1.0])  # heading frames put forward on +x: lateral is y
@@ -106,7 +107,7 @@ class BodyMirror:
         for j, n in zip(joint_ids, names, strict=True):
             p = where.get(partner(n))
             if p is None:
-                raise ValueError(f"joint {n!r} has no mirror partner among the observed joints")
+                raise ConfigError(f"joint {n!r} has no mirror partner among the observed joints")
             dot = float(self.M @ self.axis[j] @ self.axis[joint_ids[p]])
             hinge = int(self.model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE)
             index.append(p)
@@ -148,7 +149,7 @@ def task_mirrors(task) -> tuple[Mirror, Mirror]:
     body = task.body
     model = body.model
     if not body.free_root:
-        raise ValueError("symmetry maps are built for free-root (walking) bodies")
+        raise ConfigError("symmetry maps are built for free-root (walking) bodies")
     sensors = [model.sensor(i).name for i in range(model.nsensor)]
     foot_sensors = [s for s in body.info.foot_sensors if s in sensors]
     bm = BodyMirror(model, body.info.forward_axis, [n for n, _ in body.info.mimic_sites], foot_sensors)
@@ -176,5 +177,8 @@ def task_mirrors(task) -> tuple[Mirror, Mirror]:
         parts.append(Mirror.of([0, 1], [-1.0, -1.0]))  # the mirrored walk is half a cycle on
     obs = Mirror.concat(parts)
     if len(obs) != task.obs_dim:
-        raise ValueError(f"mirror covers {len(obs)} observations, the task has {task.obs_dim}")
+        raise ConfigError(
+            f"the symmetry loss has a mirror map for {len(obs)} observations, this task has {task.obs_dim} "
+            "(the 'thesis' recipe's layout has none yet: use --ppo.symmetry-coef 0)"
+        )
     return obs, muscles
