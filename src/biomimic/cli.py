@@ -43,8 +43,11 @@ class TrainGait:
 
     preset: tyro.conf.Positional[Literal["walk-level", "walk-rough"]]
     recipe: Literal["tracking", "thesis"] = "tracking"
-    init_from: Path | None = None
-    """walk-rough: the walk-level run to start from (recommended)."""
+    init_from: str = ""
+    """Run folder or shipped policy to fine-tune from (default: walk-level from the shipped
+    'legs22-walk', walk-rough from the shipped 'walk-level')."""
+    from_scratch: bool = False
+    """Train from random weights instead (walk-level: 12 M steps)."""
     total_steps: int | None = None
     runs_dir: str = "runs"
     run_name: str = ""
@@ -54,11 +57,11 @@ class TrainGait:
         from biomimic.learn.presets import preset
         from biomimic.learn.train import train
 
-        cfg = preset(self.preset, self.recipe)
+        cfg = preset(self.preset, self.recipe, self.from_scratch)
         cfg.runs_dir, cfg.progress = self.runs_dir, self.progress
         cfg.run_name = self.run_name or f"{self.preset}-{self.recipe}"
         if self.init_from:
-            cfg.init_from = str(self.init_from)
+            cfg.init_from = self.init_from
         if self.total_steps:
             cfg.ppo.total_steps = self.total_steps
         print(f"run folder: {train(cfg)}")
@@ -143,31 +146,55 @@ def _print_gait(results: dict, seconds: float) -> None:
 
 
 @dataclass
-class Demo:
-    """Walk the shipped policy on level and rough ground: a video and a gait report (well under
-    two minutes on 2 CPU cores)."""
+class GaitStudy:
+    """The gait study in one report: the walk-level, walk-rough and thesis-recipe policies (run
+    folders or shipped policy names), each on level and rough ground, with the study's targets."""
 
-    out: Path = Path("demo")
-    policy: str = "legs22-walk"
-    episodes: int = 4
-    seconds: float = 8.0
-    video_seconds: float = 4.0
+    walk_level: str = "walk-level"
+    walk_rough: str = "walk-rough"
+    thesis: str = ""
+    """The thesis recipe's run (left out when empty)."""
+    config: Annotated[GaitEvalConfig, tyro.conf.arg(name="")] = field(default_factory=GaitEvalConfig)
+    out: Path = Path("gait-study")
 
     def execute(self) -> None:
-        import shutil
+        from biomimic.analysis.gait_report import study_report
+        from biomimic.policies import resolve_policy
 
+        named = {"walk-level": self.walk_level, "walk-rough": self.walk_rough, "thesis": self.thesis}
+        runs = {name: resolve_policy(value) for name, value in named.items() if value}
+        path, results = study_report(runs, self.config, self.out)
+        _print_gait(results, self.config.seconds)
+        print(f"written: {path}")
+
+
+@dataclass
+class Demo:
+    """Walk the shipped gait policies: walk-level and walk-rough, each on level and rough ground,
+    with a video of each on its own ground and the gait-study report (about a minute on 2 CPU
+    cores)."""
+
+    out: Path = Path("demo")
+    level_policy: str = "walk-level"
+    rough_policy: str = "walk-rough"
+    episodes: int = 4
+    seconds: float = 8.0
+    video_seconds: float = 3.0
+
+    def execute(self) -> None:
         from biomimic.analysis.gait_eval import GaitEvalConfig
-        from biomimic.analysis.gait_report import gait_report
+        from biomimic.analysis.gait_report import study_report
         from biomimic.analysis.render import render
-        from biomimic.policies import shipped_policy
+        from biomimic.policies import resolve_policy
 
-        run = self.out / self.policy
-        shutil.copytree(shipped_policy(self.policy), run, dirs_exist_ok=True)
+        runs = {"walk-level": resolve_policy(self.level_policy), "walk-rough": resolve_policy(self.rough_policy)}
         cfg = GaitEvalConfig(episodes=self.episodes, seconds=self.seconds)
-        path, results = gait_report(run, ("level", "rough"), cfg, self.out)
-        video = render(run, self.out / "walk.mp4", self.video_seconds, 480, 270, fps=25)
+        path, results = study_report(runs, cfg, self.out)
+        videos = [
+            render(run, self.out / f"{name}.mp4", self.video_seconds, 480, 270, fps=25) for name, run in runs.items()
+        ]
         _print_gait(results, self.seconds)
-        print(f"written: {path}, {video}")
+        print(f"written: {path}, {', '.join(map(str, videos))}")
 
 
 @dataclass
@@ -374,6 +401,7 @@ COMMANDS = {
     "render": Render,
     "plot": Plot,
     "gait": Gait,
+    "gait-study": GaitStudy,
     "demo": Demo,
     "export-policy": ExportPolicy,
     "bodies": Bodies,

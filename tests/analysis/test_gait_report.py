@@ -24,7 +24,7 @@ def test_gait_report_on_both_terrains(tmp_path):
     text = path.read_text()
     for heading in ("Survival", "Joint angles, level", "Joint angles, rough", "Muscle activation", "Learning curves"):
         assert heading in text
-    for png in ("angles_level.png", "angles_rough.png", "activation.png", "learning_curves.png"):
+    for png in ("angles_level.png", "angles_rough.png", "activation_rough.png", "learning_curves_run.png"):
         assert (tmp_path / "gait" / png).stat().st_size > 1000
     saved = json.loads((tmp_path / "gait" / "gait.json").read_text())
     assert set(saved) == {"level", "rough"} and len(saved["level"]["episodes"]) == 2
@@ -32,10 +32,39 @@ def test_gait_report_on_both_terrains(tmp_path):
     assert set(results["level"]["activation"]) == set(results["rough"]["activation"])
 
 
+def test_study_report_puts_the_recipes_and_terrains_side_by_side(tmp_path, capsys):
+    from biomimic.learn.presets import preset
+    from biomimic.learn.train import train
+
+    cfg = preset("walk-level", recipe="thesis")
+    cfg.task.num_envs, cfg.task.nthread, cfg.ppo.total_steps, cfg.ppo.rollout_steps = 4, 1, 4 * 16, 16
+    cfg.runs_dir, cfg.run_name, cfg.progress = str(tmp_path), "thesis", False
+    thesis = train(cfg)
+    out = tmp_path / "study"
+    args = ["gait-study", "--walk-level", "legs22-walk", "--walk-rough", str(shipped_policy("legs22-walk"))]
+    args += ["--thesis", str(thesis), "--episodes", "2", "--seconds", "1", "--out", str(out)]
+    assert main(args) == 0
+    text = (out / "report.md").read_text()
+    saved = json.loads((out / "gait.json").read_text())
+    labels = [f"{p} on {t}" for p in ("walk-level", "walk-rough", "thesis") for t in ("level", "rough")]
+    assert list(saved) == labels
+    for label in labels:
+        assert f"## Joint angles, {label}" in text and f"| {label} |" in text
+    for name in ("walk-level", "walk-rough", "thesis"):
+        assert f"## Muscle activation, {name} on rough vs {name} on level" in text
+        assert (out / f"activation_{name}_on_rough.png").is_file()
+    targets = text.split("## Against the study's targets")[1].split("##")[0]
+    assert "- walk-level on level: 2/2 episodes walk the full time (target 2/2): met" in targets
+    assert "walk-rough on rough:" in targets and "stance-muscle activation" in targets
+    assert "walk-level on level: 2/2" in capsys.readouterr().out
+    assert main(["gait-study", "--walk-level", str(tmp_path / "nothing" / "here")]) == 2
+
+
 def test_demo_writes_a_video_and_a_report(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--episodes", "2", "--seconds", "1", "--video-seconds", "0.4"]) == 0
-    assert (out / "report.md").is_file() and (out / "walk.mp4").stat().st_size > 1000
+    assert (out / "report.md").is_file()
+    assert (out / "walk-level.mp4").stat().st_size > 1000 and (out / "walk-rough.mp4").stat().st_size > 1000
     assert "level:" in capsys.readouterr().out
 
 

@@ -44,3 +44,20 @@ def test_optional_slope_rises_after_the_flat_start():
     x = np.linspace(0, t.length, h.shape[1])
     np.testing.assert_allclose(h[0], 0.05 * np.clip(x - 2.0, 0, None), atol=1e-9)
     assert load_body("legs22", t).model.hfield_size[0][2] == np.float64(t.top) == 0.4
+
+
+def test_a_ground_variant_is_the_model_compiled_on_that_ground():
+    import pytest
+
+    from biomimic.bodies import ground_variant
+
+    base = load_body("legs22", RoughTerrain(seed=0)).model
+    compiled = load_body("legs22", RoughTerrain(seed=5)).model
+    variant = ground_variant(base, RoughTerrain(seed=5), friction=0.7)
+    np.testing.assert_array_equal(variant.hfield_data, compiled.hfield_data)
+    assert not np.array_equal(base.hfield_data, compiled.hfield_data)  # the base is left as it was
+    assert (variant.geom_friction[:, 0] == 0.7).all() and (base.geom_friction[:, 0] == 1.0).all()
+    with pytest.raises(ValueError, match="high"):
+        ground_variant(base, RoughTerrain(seed=5, max_height=0.04))
+    with pytest.raises(ValueError, match="height field"):
+        ground_variant(load_body("legs22").model, RoughTerrain(seed=5))

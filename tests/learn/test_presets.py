@@ -41,3 +41,29 @@ def test_init_from_a_run_with_other_sizes_is_a_clear_error(tmp_path):
     cfg.init_from = str(level)
     with pytest.raises(CheckpointError, match="observations"):
         Trainer(cfg, tmp_path / "thesis")
+
+
+def test_walk_level_fine_tunes_a_plain_imitation_run_with_the_phase_as_new_inputs(tmp_path):
+    """The tracking recipe appends the gait phase to the imitation observation: a policy trained
+    without it starts the gait run acting exactly as before, whatever the phase says."""
+    import torch
+
+    from biomimic.learn.checkpoint import load_checkpoint
+    from biomimic.learn.ppo import PPO
+    from biomimic.learn.train import TrainConfig
+    from biomimic.tasks.imitation import ImitationConfig
+
+    plain = train(_small(TrainConfig(task=ImitationConfig(body="legs22")), tmp_path, "plain", 8 * 16))
+    saved = load_checkpoint(plain)
+    before = PPO(saved["obs_dim"], saved["act_dim"], preset("walk-level").ppo)
+    before.load_state_dict(saved["ppo"])
+    cfg = _small(preset("walk-level"), tmp_path, "level", 8 * 16)
+    cfg.init_from = str(plain)
+    trainer = Trainer(cfg, tmp_path / "level")
+    assert trainer.task.obs_dim == saved["obs_dim"] + 2
+    obs = torch.randn(5, saved["obs_dim"])
+    for phase in (torch.zeros(5, 2), torch.randn(5, 2)):
+        widened = trainer.ppo.act_deterministic(torch.cat([obs, phase], dim=1))
+        torch.testing.assert_close(widened, before.act_deterministic(obs))
+        torch.testing.assert_close(trainer.ppo.value(torch.cat([obs, phase], dim=1)), before.value(obs))
+    trainer.train()  # and it trains on

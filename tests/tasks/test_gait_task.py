@@ -1,6 +1,7 @@
 """The gait task's two recipes: observations, reward terms and the fall termination."""
 
 import math
+from types import SimpleNamespace
 
 import pytest
 import torch
@@ -49,3 +50,20 @@ def test_quat_error_small_angles():
     q = torch.tensor([[math.cos(a / 2), 0.0, math.sin(a / 2), 0.0]])
     torch.testing.assert_close(quat_error(q, q_ref), torch.tensor([[0.0, a, 0.0]]))
     torch.testing.assert_close(quat_error(-q, q_ref), torch.tensor([[0.0, a, 0.0]]))  # same rotation
+
+
+@pytest.mark.parametrize("recipe", ["thesis", "tracking"])
+def test_on_the_reference_the_goal_is_met_and_feet_do_not_cross(recipe):
+    """The reference walk itself, played back, earns the full velocity goal and never crosses
+    its feet: both terms are read in the heading frame, whatever the body's forward axis."""
+    task = _task(recipe)
+    n = int(task.ref.lengths[0])
+    frames = torch.arange(n)
+    ref = task.ref.at(frames)
+    frame = task._frame(ref.qpos, ref.site_pos)
+    goal = task._velocity_goal(SimpleNamespace(qvel=ref.qvel), frame, ref)
+    assert goal.mean() > 0.8  # not 1: the goal wants no sideways speed, and the pelvis sways
+    assert not task._feet_crossed(frame).any()
+    walking_sideways = ref.qvel.clone()
+    walking_sideways[:, :2] = ref.qvel[:, :2].flip(1)  # swap world x and y: forward becomes sideways
+    assert task._velocity_goal(SimpleNamespace(qvel=walking_sideways), frame, ref).mean() < 0.1

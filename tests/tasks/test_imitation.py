@@ -76,3 +76,70 @@ def test_nan_in_simulation_resets_that_environment(task):
     assert torch.isfinite(obs).all()
     obs, reward, terminated, _, info = task.step(torch.zeros(6, task.act_dim))
     assert info["unstable"] == 0 and torch.isfinite(reward).all()
+
+
+def test_ground_variants_give_episodes_their_own_terrain_and_friction():
+    from biomimic.errors import ConfigError
+
+    cfg = ImitationConfig(num_envs=6, nthread=1, terrain="rough", ground_variants=3, friction_range=(0.5, 1.2))
+    task = ImitationTask(cfg)
+    task.reset()
+    batch = task.sim.batch
+    models = [batch.get_model(i) for i in range(6)]
+    mu = np.array([m.geom_friction[0, 0] for m in models])
+    assert ((mu >= 0.5) & (mu <= 1.2)).all()
+    assert len(set(mu.round(6))) == 3 and (mu[:3] == mu[3:]).all()  # env i on variant i % 3
+    heights = [m.hfield_data.copy() for m in models]
+    assert not np.array_equal(heights[0], heights[1]) and np.array_equal(heights[0], heights[3])
+    assert (task.body.model.geom_friction[:, 0] == 1.0).all()  # the shared body model is untouched
+    drawn = set()
+    for _ in range(30):  # later episodes draw variants at random
+        task._reset_envs(torch.tensor([0]))
+        drawn.add(round(float(batch.get_model(0).geom_friction[0, 0]), 6))
+    assert drawn == set(mu.round(6))
+    for _ in range(5):
+        task.step(torch.zeros(6, task.act_dim))
+    assert torch.isfinite(task.sim.state().qpos).all()
+    with pytest.raises(ConfigError, match="friction_range"):
+        ImitationTask(ImitationConfig(num_envs=2, nthread=1, friction_range=(1.0,)))
+
+
+def test_slippery_ground_slides_the_feet_more():
+    """Physics, not bookkeeping: a passive body dropped at the reference walking speed slides
+    further over low-friction ground."""
+    slide = []
+    for mu in (0.05, 1.5):
+        task = ImitationTask(ImitationConfig(num_envs=4, nthread=1, friction_range=(mu, mu)))
+        task.reset()
+        x0 = task.sim.state().site_pos[:, 1:, 0].clone()  # the leg sites
+        for _ in range(20):
+            task.step(torch.zeros(4, task.act_dim))
+        moved = (task.sim.state().site_pos[:, 1:, 0] - x0).abs()
+        slide.append(moved.min(dim=1).values.mean().item())  # the site that held on best: a stance foot
+    assert slide[0] > slide[1] + 0.03
+
+
+def test_follow_radius_pulls_the_reference_along_with_a_lagging_body():
+    """A body that falls behind its reference sees it at most follow_radius away (observation,
+    reward and the root termination alike); without the option the gap stays."""
+    from types import SimpleNamespace
+
+    for radius in (0.0, 0.2):
+        task = ImitationTask(ImitationConfig(num_envs=3, nthread=1, follow_radius=radius))
+        task.reset()
+        ref = task.ref.at(task.start + task.t, task.clip)
+        lag = torch.tensor([[0.0, 0.0], [-0.1, 0.0], [-1.0, 0.5]])  # within the radius, and far behind
+        sites = ref.site_pos.clone()
+        sites[:, :, :2] += lag[:, None, :]
+        followed = task._follow(SimpleNamespace(site_pos=sites), ref)
+        gap = (sites[:, 0, :2] - followed.root_pos[:, :2]).norm(dim=1)
+        if radius:
+            torch.testing.assert_close(gap, torch.tensor([0.0, 0.1, 0.2]))
+            shift = followed.root_pos - ref.root_pos
+            torch.testing.assert_close(followed.qpos[:, :3] - ref.qpos[:, :3], shift)
+            torch.testing.assert_close(followed.site_pos - ref.site_pos, shift[:, None, :].expand_as(ref.site_pos))
+            assert (shift[:, 2] == 0).all() and (followed.rel_site_pos == ref.rel_site_pos).all()
+            task._reset_envs(torch.tensor([2]))
+            assert (task.anchor[2] == 0).all() and (task.anchor[1] == 0).all()
+        else:
+            torch.testing.assert_close(gap, lag.norm(dim=1))

@@ -59,6 +59,9 @@ class GaitEvalConfig:
     seconds: float = 20.0
     seed: int = 0
     rough_height: float = 0.06
+    terrain_seed: int = 100
+    """Rough ground: episode e walks on the terrain of seed terrain_seed + e; training draws from
+    seeds 0 up to its ground_variants, so these are grounds the policy has not seen."""
     fall_height_fraction: float = 0.86
     """Fall when the pelvis is below this fraction of its standing height (the thesis' 0.8 m on
     its model's ~0.93 m standing pelvis)."""
@@ -97,7 +100,9 @@ def rollout(run_dir: Path, terrain: str, cfg: GaitEvalConfig, progress: bool = T
     t = run.task
     t.num_envs, t.seed, t.max_episode_steps = cfg.episodes, cfg.seed, steps + 10
     t.site_deviation_threshold = t.root_deviation_threshold = math.inf
-    t.terrain, t.terrain_height, t.terrain_seed = terrain, cfg.rough_height, cfg.seed
+    t.terrain, t.terrain_height, t.terrain_seed = terrain, cfg.rough_height, cfg.terrain_seed
+    t.ground_variants = cfg.episodes if terrain == "rough" else 1
+    t.friction_range = ()  # the scene's friction: the same ground contact as level ground
     task = make_task(t)
     ppo = PPO(task.obs_dim, task.act_dim, run.ppo)
     ppo.load_state_dict(load_checkpoint(run_dir, cfg.checkpoint)["ppo"])

@@ -8,6 +8,7 @@ per-joint RMSE left and right (Table 4.1), mean muscle activation on level vs ro
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
@@ -30,19 +31,32 @@ TITLES = {
 THESIS_RMSE = {"ankle_angle": (8.45, 12.97), "knee_angle": (9.87, 20.46), "hip_flexion": (9.38, 14.39)}
 
 
-def target_checks(results: dict[str, dict], reference_speed: float) -> list[str]:
+@dataclass
+class Roles:
+    """Which results answer which of the study's questions (labels of `results`)."""
+
+    level: str | None = None  # walks the full time on level ground, speed, RMSE
+    rough: str | None = None  # walks the full time on rough ground
+    activation: tuple[tuple[str, str], ...] = ()  # (level, rough) pairs of one policy
+    learning_runs: dict[str, Path] = field(default_factory=dict)  # name -> run folder
+
+
+def target_checks(results: dict[str, dict], roles: Roles, reference_speed: float) -> list[str]:
     """The gait study's acceptance figures, each with what was measured and whether it holds."""
     lines = []
-    for label, r in results.items():
+    for label, share in ((roles.level, 1.0), (roles.rough, 0.8)):
+        if label not in results:
+            continue
+        r = results[label]
         n = len(r["episodes"])
-        need = n if label == "level" else int(np.ceil(0.8 * n))
+        need = int(np.ceil(share * n))
         lines.append(f"- {label}: {r['walked_full']}/{n} episodes walk the full time (target {need}/{n}): "
                      f"{'met' if r['walked_full'] >= need else 'not met'}")  # fmt: skip
-    level = results.get("level")
+    level = results.get(roles.level)
     if level is not None:
         speed = level["speed_m_s"]
         ok = np.isfinite(speed) and abs(speed - reference_speed) <= 0.1 * reference_speed
-        lines.append(f"- level speed {_fmt(speed)} m/s vs reference {reference_speed:.2f} (within 10 %): "
+        lines.append(f"- {roles.level}: speed {_fmt(speed)} m/s vs reference {reference_speed:.2f} (within 10 %): "
                      f"{'met' if ok else 'not met'}")  # fmt: skip
         for joint, (right, _) in THESIS_RMSE.items():
             row = level["rmse_deg"].get(joint)
@@ -51,10 +65,22 @@ def target_checks(results: dict[str, dict], reference_speed: float) -> list[str]
             both = max(row["right_first_cycle"], row["left_first_cycle"])
             diff = row["left_right_difference_first"]
             ok = np.isfinite(both) and both < right and diff < 3.0
-            lines.append(f"- {TITLES[joint]}: first-cycle RMSE R {_fmt(row['right_first_cycle'])} / "
+            lines.append(f"- {roles.level}: {TITLES[joint]} first-cycle RMSE R {_fmt(row['right_first_cycle'])} / "
                          f"L {_fmt(row['left_first_cycle'])} (target < {right} both sides), L-R {_fmt(diff)} "
                          f"(target < 3): {'met' if ok else 'not met'}")  # fmt: skip
+    for a, b in roles.activation:
+        if a in results and b in results:
+            rises, stance = stance_rises(results[a], results[b])
+            verdict = "met" if len(rises) > len(stance) / 2 else "not met"
+            lines.append(f"- {b} vs {a}: stance-muscle activation rises for {len(rises)} of {len(stance)} "
+                         f"(most, as in human data: {verdict})")  # fmt: skip
     return lines
+
+
+def stance_rises(level: dict, rough: dict) -> tuple[list[str], list[str]]:
+    """Stance muscles whose mean activation is higher on the rough result than the level one."""
+    stance = [n for n in level["activation"] if n.startswith(STANCE_MUSCLES)]
+    return [n for n in stance if rough["activation"][n] > level["activation"][n]], stance
 
 
 def plot_angles(result: dict, reference: dict[str, np.ndarray], title: str, out: Path) -> Path:
@@ -103,22 +129,13 @@ def _fmt(x: float, digits: int = 2) -> str:
     return "–" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"
 
 
-def write_report(
-    results: dict[str, dict],
-    reference: dict,
-    out_dir: Path,
-    header: str,
-    run_dir: Path | None,
-    reference_speed: float | None = None,
-) -> Path:
-    """`results`: {label (e.g. 'level', 'rough'): analyse() output}."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    lines = [f"# Gait report: {header}", ""]
-    if reference_speed is not None:
-        lines += ["## Against the study's targets", "", *target_checks(results, reference_speed), ""]
-    lines += ["## Survival and spatio-temporal figures", ""]
-    lines += [
-        "| terrain | episodes walking the full time | mean survival (s) | gait cycles (right, mean) "
+def _slug(label: str) -> str:
+    return "".join(c if c.isalnum() or c == "-" else "_" for c in label).strip("_")
+
+
+def survival_table(results: dict[str, dict]) -> list[str]:
+    lines = [
+        "| policy / terrain | episodes walking the full time | mean survival (s) | gait cycles (right, mean) "
         "| speed (m/s) | stride (m) | cadence (steps/min) |",
         "|---|---|---|---|---|---|---|",
     ]
@@ -128,46 +145,73 @@ def write_report(
             f"{_fmt(r['cycles_mean'], 1)} | {_fmt(r['speed_m_s'])} | {_fmt(r['stride_length_m'])} | "
             f"{_fmt(r['cadence_steps_min'], 0)} |"
         )
-    for label, r in results.items():
-        png = plot_angles(r, reference, f"{header}: {label}", out_dir / f"angles_{label}.png")
-        lines += ["", f"## Joint angles, {label}", "", f"![joint angles]({png.name})", ""]
-        lines += [
-            "| joint | RMSE right, first cycle (deg) | left, first cycle | left-right difference "
-            "| right, all cycles | left, all cycles | thesis, first cycle R / L |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for joint, row in r["rmse_deg"].items():
-            cells = ("right_first_cycle", "left_first_cycle", "left_right_difference_first")
-            cells += ("right_all_cycles", "left_all_cycles")
-            thesis = "{} / {}".format(*THESIS_RMSE[joint]) if joint in THESIS_RMSE else "–"
-            lines.append(f"| {TITLES[joint]} | " + " | ".join(_fmt(row[c]) for c in cells) + f" | {thesis} |")
-        lines += ["", "| joint work per cycle (J) | positive | negative |", "|---|---|---|"]
-        for joint, w in r["joint_work_j_per_cycle"].items():
-            lines.append(f"| {joint} | {_fmt(w['positive'])} | {_fmt(w['negative'])} |")
-    png = plot_activation(results, out_dir / "activation.png")
-    lines += ["", "## Muscle activation", "", f"![activation]({png.name})", ""]
-    labels = list(results)
-    lines += ["| muscle | " + " | ".join(labels) + (" | change |" if len(labels) == 2 else " |")]
-    lines += ["|---" * (len(labels) + 1 + (len(labels) == 2)) + "|"]
-    names = list(results[labels[0]]["activation"])
-    for n in names:
-        vals = [results[lbl]["activation"][n] for lbl in labels]
-        change = f" | {100 * (vals[1] - vals[0]) / max(vals[0], 1e-9):+.0f} %" if len(vals) == 2 else ""
-        lines.append(f"| {n} | " + " | ".join(f"{v:.3f}" for v in vals) + change + " |")
-    if len(labels) == 2:
-        stance = [n for n in names if n.startswith(STANCE_MUSCLES)]
-        rises = [n for n in stance if results[labels[1]]["activation"][n] > results[labels[0]]["activation"][n]]
-        lines += [
-            "",
-            f"Stance muscles (soleus, gastrocnemii, vasti, gluteus maximus, tibialis anterior): activation is higher "
-            f"on {labels[1]} than on {labels[0]} ground for {len(rises)} of {len(stance)}"
-            + (f" ({', '.join(rises)})." if rises else "."),
-        ]
-    if run_dir is not None and (Path(run_dir) / "metrics.csv").is_file():
-        from biomimic.analysis.plots import plot_learning_curves
+    return lines
 
-        png = plot_learning_curves(run_dir, out_dir / "learning_curves.png")
-        lines += ["", "## Learning curves", "", f"![learning curves]({png.name})"]
+
+def angles_section(label: str, r: dict, reference: dict, out_dir: Path, header: str) -> list[str]:
+    """Figure 4.2-style curves, Table 4.1-style RMSE and the joint work of one result."""
+    png = plot_angles(r, reference, f"{header}: {label}", out_dir / f"angles_{_slug(label)}.png")
+    lines = ["", f"## Joint angles, {label}", "", f"![joint angles]({png.name})", ""]
+    lines += [
+        "| joint | RMSE right, first cycle (deg) | left, first cycle | left-right difference "
+        "| right, all cycles | left, all cycles | thesis, first cycle R / L |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for joint, row in r["rmse_deg"].items():
+        cells = ("right_first_cycle", "left_first_cycle", "left_right_difference_first")
+        cells += ("right_all_cycles", "left_all_cycles")
+        thesis = "{} / {}".format(*THESIS_RMSE[joint]) if joint in THESIS_RMSE else "–"
+        lines.append(f"| {TITLES[joint]} | " + " | ".join(_fmt(row[c]) for c in cells) + f" | {thesis} |")
+    lines += ["", "| joint work per cycle (J) | positive | negative |", "|---|---|---|"]
+    for joint, w in r["joint_work_j_per_cycle"].items():
+        lines.append(f"| {joint} | {_fmt(w['positive'])} | {_fmt(w['negative'])} |")
+    return lines
+
+
+def activation_section(level_label: str, rough_label: str, results: dict, out_dir: Path) -> list[str]:
+    """Table 4.2: mean activation per muscle of one policy on level vs rough ground."""
+    pair = {level_label: results[level_label], rough_label: results[rough_label]}
+    png = plot_activation(pair, out_dir / f"activation_{_slug(rough_label)}.png")
+    lines = ["", f"## Muscle activation, {rough_label} vs {level_label}", "", f"![activation]({png.name})", ""]
+    lines += [f"| muscle | {level_label} | {rough_label} | change |", "|---|---|---|---|"]
+    lo, hi = pair[level_label]["activation"], pair[rough_label]["activation"]
+    for n in lo:
+        lines.append(f"| {n} | {lo[n]:.3f} | {hi[n]:.3f} | {100 * (hi[n] - lo[n]) / max(lo[n], 1e-9):+.0f} % |")
+    rises, stance = stance_rises(pair[level_label], pair[rough_label])
+    lines += [
+        "",
+        "Stance muscles (soleus, gastrocnemii, vasti, gluteus maximus, tibialis anterior): activation is higher "
+        f"on {rough_label} than on {level_label} for {len(rises)} of {len(stance)}"
+        + (f" ({', '.join(rises)})." if rises else "."),
+    ]
+    return lines
+
+
+def write_report(
+    results: dict[str, dict],
+    reference: dict,
+    out_dir: Path,
+    header: str,
+    roles: Roles,
+    reference_speed: float | None = None,
+    preamble: list[str] = (),
+) -> Path:
+    """`results`: {label (e.g. 'level', 'walk-rough on rough'): analyse() output}."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lines = [f"# Gait report: {header}", "", *preamble]
+    if reference_speed is not None:
+        lines += ["## Against the study's targets", "", *target_checks(results, roles, reference_speed), ""]
+    lines += ["## Survival and spatio-temporal figures", "", *survival_table(results)]
+    for label, r in results.items():
+        lines += angles_section(label, r, reference, out_dir, header)
+    for a, b in roles.activation:
+        lines += activation_section(a, b, results, out_dir)
+    from biomimic.analysis.plots import plot_learning_curves
+
+    for name, run_dir in roles.learning_runs.items():
+        if (Path(run_dir) / "metrics.csv").is_file():
+            png = plot_learning_curves(run_dir, out_dir / f"learning_curves_{_slug(name)}.png")
+            lines += ["", f"## Learning curves, {name}", "", f"![learning curves]({png.name})"]
     ref_note = next(iter(reference.values()), np.zeros((0, 0)))
     lines += [
         "",
@@ -182,19 +226,50 @@ def write_report(
     return path
 
 
-def gait_report(
-    run_dir: Path, terrains: tuple[str, ...], cfg, out_dir: Path, progress: bool = True
-) -> tuple[Path, dict]:
-    """Roll the run's policy out on each terrain, analyse, and write the report to `out_dir`."""
+def _header(name: str, cfg) -> str:
+    seeds = f"{cfg.terrain_seed}-{cfg.terrain_seed + cfg.episodes - 1}"
+    return f"{name} ({cfg.episodes} episodes of {cfg.seconds:g} s, seed {cfg.seed}; rough terrain seeds {seeds})"
+
+
+def evaluate(evaluations: dict[str, tuple[Path, str]], cfg, progress: bool = True) -> tuple[dict, dict, float]:
+    """Roll each (run, terrain) out and analyse it: results by label, the reference cycles and
+    the reference walking speed."""
     from biomimic.analysis.gait_eval import analyse, reference_cycles, rollout
     from biomimic.motion.library import load_motion
 
-    results, reference = {}, None
-    for terrain in terrains:
+    results, reference, task = {}, None, None
+    for label, (run_dir, terrain) in evaluations.items():
         trace, task = rollout(Path(run_dir), terrain, cfg, progress)
         if reference is None:
             reference = reference_cycles(task.body.info.name, task.body.model, task.body.info.opensim_signs)
-        results[terrain] = analyse(trace, task, reference)
-    header = f"{Path(run_dir).name} ({cfg.episodes} episodes of {cfg.seconds:g} s, seed {cfg.seed})"
+        results[label] = analyse(trace, task, reference)
     speed = float(load_motion("walk", task.body.info.name).metadata.get("speed_m_s", float("nan")))
-    return write_report(results, reference, out_dir, header, Path(run_dir), speed), results
+    return results, reference, speed
+
+
+def gait_report(
+    run_dir: Path, terrains: tuple[str, ...], cfg, out_dir: Path, progress: bool = True
+) -> tuple[Path, dict]:
+    """Roll one run's policy out on each terrain, analyse, and write the report to `out_dir`."""
+    results, reference, speed = evaluate({t: (Path(run_dir), t) for t in terrains}, cfg, progress)
+    pair = (("level", "rough"),) if {"level", "rough"} <= set(terrains) else ()
+    roles = Roles(level="level", rough="rough", activation=pair, learning_runs={Path(run_dir).name: Path(run_dir)})
+    header = _header(Path(run_dir).name, cfg)
+    return write_report(results, reference, out_dir, header, roles, speed), results
+
+
+def study_report(runs: dict[str, Path], cfg, out_dir: Path, progress: bool = True) -> tuple[Path, dict]:
+    """The gait study in one report: each named policy ('walk-level', 'walk-rough', 'thesis', ...)
+    on level and rough ground, so the transfer of the level policy (the thesis' experiment),
+    the rough-trained policy and the thesis recipe stand side by side."""
+    evaluations = {f"{name} on {t}": (path, t) for name, path in runs.items() for t in ("level", "rough")}
+    results, reference, speed = evaluate(evaluations, cfg, progress)
+    roles = Roles(
+        level="walk-level on level" if "walk-level" in runs else None,
+        rough="walk-rough on rough" if "walk-rough" in runs else None,
+        activation=tuple((f"{n} on level", f"{n} on rough") for n in runs),
+        learning_runs=dict(runs),
+    )
+    header = _header("gait study", cfg)
+    preamble = ["| policy | run |", "|---|---|", *(f"| {n} | `{Path(p).name}` |" for n, p in runs.items()), ""]
+    return write_report(results, reference, out_dir, header, roles, speed, preamble), results

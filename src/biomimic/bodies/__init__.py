@@ -1,7 +1,7 @@
 """Embodiments and the scenes they are simulated in."""
 
 from biomimic.bodies.registry import BODIES, BodyInfo, body_info
-from biomimic.bodies.scene import Body, Floor, RoughTerrain, build_spec, compile_spec, load_body
+from biomimic.bodies.scene import Body, Floor, RoughTerrain, build_spec, compile_spec, ground_variant, load_body
 
 __all__ = [
     "BODIES",
@@ -12,5 +12,6 @@ __all__ = [
     "body_info",
     "build_spec",
     "compile_spec",
+    "ground_variant",
     "load_body",
 ]

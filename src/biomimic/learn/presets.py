@@ -2,12 +2,17 @@
 
 - `walk-level`: `legs22` on level ground, the gait task's `tracking` recipe (MuscleMimic tracking
   reward plus a forward-velocity goal, fall termination, gait-phase input) and PPO's
-  mirror-symmetry loss.
-- `walk-rough`: the same task on rough ground, curriculum 0.02 -> 0.04 -> 0.06 m, fine-tuned
-  from a `walk-level` run (`--init-from`), as the thesis transferred its level policy, but
-  trained on the terrain instead of only tested on it.
+  mirror-symmetry loss, the reference pulled along with the body (`follow_radius`), fine-tuned
+  for 3 M steps from the shipped `legs22-walk` policy (the foundation's
+  plain tracking run; the phase enters as new zero-weight inputs). `from_scratch` trains it from
+  random weights instead, for 12 M steps.
+- `walk-rough`: the same task on rough ground, curriculum 0.02 -> 0.04 -> 0.06 m, each episode
+  on one of 16 terrains with its own ground friction (0.6-1.2), fine-tuned
+  from the shipped `walk-level` policy (or any walk-level run, `--init-from`), as the thesis
+  transferred its level policy, but trained on the terrain instead of only tested on it.
 
-Either takes `--recipe thesis` for the thesis' own formulation.
+Either takes `--recipe thesis` for the thesis' own formulation; it has its own observations,
+so it always starts from random weights.
 """
 
 from __future__ import annotations
@@ -18,18 +23,35 @@ from biomimic.learn.train import TrainConfig
 from biomimic.tasks.imitation import GaitOptions, ImitationConfig
 
 PRESETS = ("walk-level", "walk-rough")
+# The reference is pulled along with the body beyond 0.25 m (less than the 0.4 m root
+# termination): a 20 s walk a little slower than the reference stays in the states trained on.
+FOLLOW = 0.25
 
 
-def preset(name: str, recipe: str = "tracking") -> TrainConfig:
+def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> TrainConfig:
     gait = GaitOptions(recipe=recipe)
     # The tracking recipe adds the mirror-symmetry loss; the thesis had none (and its observation
     # layout has no mirror map yet).
     symmetry = 1.0 if recipe == "tracking" else 0.0
+    scratch = from_scratch or recipe == "thesis"
     if name == "walk-level":
-        task = ImitationConfig(body="legs22", motion="walk", gait=gait)
-        return TrainConfig(task=task, ppo=PPOConfig(total_steps=12_000_000, symmetry_coef=symmetry))
+        task = ImitationConfig(body="legs22", motion="walk", gait=gait, follow_radius=FOLLOW)
+        steps = 12_000_000 if scratch else 3_000_000
+        ppo = PPOConfig(total_steps=steps, symmetry_coef=symmetry)
+        return TrainConfig(task=task, ppo=ppo, init_from="" if scratch else "legs22-walk")
     if name == "walk-rough":
-        task = ImitationConfig(body="legs22", motion="walk", gait=gait, terrain="rough")
-        ppo = PPOConfig(total_steps=6_000_000, symmetry_coef=symmetry)
-        return TrainConfig(task=task, ppo=ppo, terrain_curriculum=(0.02, 0.04, 0.06))
+        # Sixteen terrains (seeds 0-15; the gait report walks on seeds from 100) and ground
+        # friction 0.6-1.2 around the scene's 1.0: a gait for rough ground, not for one strip of it.
+        task = ImitationConfig(
+            body="legs22",
+            motion="walk",
+            gait=gait,
+            follow_radius=FOLLOW,
+            terrain="rough",
+            ground_variants=16,
+            friction_range=(0.6, 1.2),
+        )
+        ppo = PPOConfig(total_steps=4_500_000, symmetry_coef=symmetry)
+        start = "" if scratch else "walk-level"
+        return TrainConfig(task=task, ppo=ppo, terrain_curriculum=(0.02, 0.04, 0.06), init_from=start)
     raise ConfigError(f"unknown preset {name!r}; presets: {', '.join(PRESETS)}")

@@ -26,7 +26,7 @@ import torch
 from tqdm import tqdm
 
 from biomimic.errors import CheckpointError
-from biomimic.learn.checkpoint import load_checkpoint, restore_rng_state, rng_state, save_checkpoint
+from biomimic.learn.checkpoint import load_checkpoint, restore_rng_state, rng_state, save_checkpoint, widen_inputs
 from biomimic.learn.ppo import PPO, PPOConfig, Rollout
 from biomimic.tasks.imitation import ImitationConfig, ImitationTask, make_task
 
@@ -44,8 +44,9 @@ class TrainConfig:
     """PyTorch CPU threads (0: all cores). Physics and networks take turns, so both can use every core."""
     progress: bool = True
     init_from: str = ""
-    """Start from the latest checkpoint of this run folder (policy, value, normalizer): fine-tuning,
-    e.g. a rough-ground policy from a level-ground one. Observation and action sizes must match."""
+    """Start from the latest checkpoint of this run folder or shipped policy (policy, value,
+    normalizer): fine-tuning, e.g. a rough-ground policy from a level-ground one. Action sizes must
+    match; observations too, or this task must append inputs to that run's (`extends_obs_of`)."""
     terrain_curriculum: tuple[float, ...] = ()
     """Rough-terrain heights (m) trained in turn, each for an equal share of the steps; empty: the
     task's own terrain throughout."""
@@ -115,13 +116,7 @@ class Trainer:
 
             self.ppo.set_mirrors(*task_mirrors(self.task))  # terrains change, the layout does not
         if cfg.init_from and not resume:
-            start = load_checkpoint(Path(cfg.init_from))
-            if (start["obs_dim"], start["act_dim"]) != (self.task.obs_dim, self.task.act_dim):
-                raise CheckpointError(
-                    f"{cfg.init_from}: its policy takes {start['obs_dim']} observations / {start['act_dim']} actions, "
-                    f"this task has {self.task.obs_dim} / {self.task.act_dim}"
-                )
-            self.ppo.load_state_dict(start["ppo"])
+            self.ppo.load_state_dict(self._initial_policy(cfg.init_from))
         if resume:
             self.ppo.load_state_dict(state["ppo"])
             self.global_step, self.iteration = state["global_step"], state["iteration"]
@@ -132,6 +127,24 @@ class Trainer:
         from torch.utils.tensorboard import SummaryWriter
 
         self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=self.global_step if resume else None)
+
+    def _initial_policy(self, run: str) -> dict:
+        """The PPO state to fine-tune from: the run's own, or widened when this task appends
+        inputs (e.g. the gait phase) to the observation that run was trained on."""
+        from biomimic.policies import resolve_policy
+
+        run = resolve_policy(run)
+        start = load_checkpoint(run)
+        obs_dim, act_dim = self.task.obs_dim, self.task.act_dim
+        if start["act_dim"] != act_dim or start["obs_dim"] not in (obs_dim, self.task.extends_obs_of):
+            raise CheckpointError(
+                f"{run}: its policy takes {start['obs_dim']} observations / {start['act_dim']} actions, "
+                f"this task has {obs_dim} / {act_dim}"
+            )
+        if start["obs_dim"] < obs_dim:
+            print(f"init-from {run}: {obs_dim - start['obs_dim']} new inputs start with zero weight")
+            return widen_inputs(start["ppo"], obs_dim)
+        return start["ppo"]
 
     def _curriculum_height(self) -> float | None:
         stages = self.cfg.terrain_curriculum

@@ -24,6 +24,16 @@ def shipped_policy(name: str) -> Path:
     return path
 
 
+def resolve_policy(name_or_run: str) -> Path:
+    """A run folder as given, or else the shipped policy of that name."""
+    path = Path(name_or_run)
+    if (path / "config.json").is_file():
+        return path
+    if path.exists() or len(path.parts) > 1:
+        raise CheckpointError(f"{name_or_run}: not a run folder (no config.json)")
+    return shipped_policy(name_or_run)
+
+
 def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
     """Copy a run's config and latest policy (actor, critic, normalizer; no optimizer) to `out`."""
     state = load_checkpoint(run_dir)
@@ -44,4 +54,4 @@ def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
     return out
 
 
-__all__ = ["export_policy", "shipped_policies", "shipped_policy"]
+__all__ = ["export_policy", "resolve_policy", "shipped_policies", "shipped_policy"]

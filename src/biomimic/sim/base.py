@@ -6,6 +6,7 @@ MuJoCo, so a GPU backend that fills the same `SimState` on its device runs the s
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -39,6 +40,13 @@ class Simulator(Protocol):
         self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, act: torch.Tensor | None = None
     ) -> None:
         """Put environments `env_ids` into the given states (and recompute derived quantities)."""
+
+    def set_variants(self, models: Sequence) -> None:
+        """Models that environments can run on instead of the simulator's own: variants of it
+        with other parameters but the same layout (e.g. other terrain heights or friction)."""
+
+    def assign_variants(self, env_ids: torch.Tensor, variant_ids: torch.Tensor) -> None:
+        """Run environments `env_ids` on these variants from their next step on."""
 
     def step(self, ctrl: torch.Tensor) -> torch.Tensor:
         """Apply `ctrl` (N, nu) for one control period; return a bool (N,) mask of environments

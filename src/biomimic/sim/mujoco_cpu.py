@@ -7,6 +7,7 @@ only copies the batched arrays in and out, so nothing in a step loops over envir
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 
 import mujoco
 import mujoco.batch
@@ -66,6 +67,7 @@ class MujocoCPUSimulator:
             )
         }
         self.batch.reset()
+        self._variants: list[mujoco.MjModel] = []
         self._state: SimState | None = None
         self._stale: np.ndarray | None = None  # rows of _state that a reset made out of date
 
@@ -88,6 +90,15 @@ class MujocoCPUSimulator:
         self.batch.forward(ids)
         if self._state is not None:  # after a reset only those rows changed
             self._stale = ids if self._stale is None else np.union1d(self._stale, ids)
+
+    def set_variants(self, models: Sequence[mujoco.MjModel]) -> None:
+        self._variants = list(models)
+        self._variant_of = np.zeros(self.num_envs, dtype=np.int64)
+        self.batch.set_models([self._variants[0]] * self.num_envs)
+
+    def assign_variants(self, env_ids: torch.Tensor, variant_ids: torch.Tensor) -> None:
+        self._variant_of[env_ids.cpu().numpy()] = variant_ids.cpu().numpy()
+        self.batch.set_models([self._variants[k] for k in self._variant_of])  # pointers only: cheap
 
     def step(self, ctrl: torch.Tensor) -> torch.Tensor:
         self._ctrl[:] = ctrl.detach().cpu().double().numpy()

@@ -48,6 +48,8 @@ class GaitTask(ImitationTask):
         self.recipe = cfg.gait.recipe
         self._prev_root_vel = None
         super().__init__(cfg, **kwargs)
+        if self.recipe == "tracking":
+            self.extends_obs_of = self.obs_dim - 2  # the imitation observation, then the phase
 
     def _setup(self) -> None:
         """Indices and constants, once the body and reference exist."""
@@ -58,8 +60,9 @@ class GaitTask(ImitationTask):
         self.knee_cols = torch.as_tensor([THESIS_JOINTS.index(f"knee_angle_{s}") for s in "rl"], device=self.device)
         names = [n for n, _ in self.body.info.mimic_sites]
         self.ankle = (names.index("mimic_ankle_r"), names.index("mimic_ankle_l"))
-        up = torch.tensor([0.0, 0.0, 1.0], device=self.device)
-        self.left_axis = torch.linalg.cross(up, self.forward_axis)
+        # Velocities and sites are compared in the heading frame, where forward is +x, left +y.
+        self.heading_forward = torch.tensor([1.0, 0.0, 0.0], device=self.device)
+        self.heading_left = torch.tensor([0.0, 1.0, 0.0], device=self.device)
         frames = self.ref.at(torch.arange(int(self.ref.lengths.sum()), device=self.device))
         self.fall_height = self.cfg.gait.fall_height_fraction * float(frames.qpos[:, 2].mean())
 
@@ -101,12 +104,12 @@ class GaitTask(ImitationTask):
     def _velocity_goal(self, s: SimState, frame: Frame, ref: ReferenceFrame) -> torch.Tensor:
         v = to_frame(frame.heading, s.qvel[:, :3])
         v_ref = to_frame(frame.heading, ref.qvel[:, :3])
-        forward_err = (v - v_ref) @ self.forward_axis
-        sideways = v @ self.left_axis
+        forward_err = (v - v_ref) @ self.heading_forward
+        sideways = v @ self.heading_left
         return torch.exp(-8.0 * (forward_err.square() + sideways.square()))
 
     def _feet_crossed(self, frame: Frame) -> torch.Tensor:
-        lateral = frame.rel_sites[:, list(self.ankle)] @ self.left_axis  # (N, 2: right, left)
+        lateral = frame.rel_sites[:, list(self.ankle)] @ self.heading_left  # (N, 2: right, left)
         return lateral[:, 1] < lateral[:, 0]
 
     def _reward(self, s, frame, ref, errors):

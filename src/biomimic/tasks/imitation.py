@@ -11,6 +11,7 @@ Actions are muscle excitations: `ctrl = clip(0.5 + 0.5 a, 0, 1)`.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -18,7 +19,7 @@ import numpy as np
 import torch
 
 from biomimic.bodies import Body, load_body
-from biomimic.bodies.scene import Floor, RoughTerrain
+from biomimic.bodies.scene import Floor, RoughTerrain, ground_variant
 from biomimic.errors import ConfigError
 from biomimic.motion.library import load_motions
 from biomimic.sim import MujocoCPUSimulator, SimState, Simulator
@@ -61,6 +62,19 @@ class ImitationConfig:
     terrain_seed: int = 0
     terrain_slope: float = 0.0
     """Rough terrain: optional incline after the flat start (rise per metre)."""
+    ground_variants: int = 1
+    """Grounds an episode draws from (domain randomization): variant k is rough ground with
+    terrain seed terrain_seed + k and, with friction_range, its own friction; a full reset puts
+    environment i on variant i % ground_variants, later episodes draw one at random. 1: one
+    ground for all."""
+    friction_range: tuple[float, ...] = ()
+    """(low, high): each ground variant's sliding friction of ground and feet, drawn uniformly
+    from this range; empty: the scene's 1.0."""
+    follow_radius: float = 0.0
+    """When > 0, the reference's horizontal position is pulled along with the body whenever its
+    pelvis is further than this (m) from the reference's: the task then tracks the motion, not its
+    place on the floor, so a body that walks a little slower than the reference is not pushed off
+    the states it trained on over a long walk. 0: the reference stays where it is."""
     num_envs: int = 128
     nthread: int = 0
     """MuJoCo threads (0: all cores)."""
@@ -97,6 +111,9 @@ class Frame(NamedTuple):
 class ImitationTask:
     def __init__(self, cfg: ImitationConfig, sim: Simulator | None = None, body: Body | None = None):
         self.cfg = cfg
+        mu = cfg.friction_range
+        if mu and not (len(mu) == 2 and 0 < mu[0] <= mu[1]):
+            raise ConfigError(f"friction_range must be (low, high) with 0 < low <= high, got {cfg.friction_range}")
         floor = terrain_floor(cfg.terrain, cfg.terrain_height, cfg.terrain_seed, cfg.terrain_slope)
         self.body = body or load_body(cfg.body, floor)
         model = self.body.model
@@ -110,6 +127,7 @@ class ImitationTask:
         )
         self.num_envs = self.sim.num_envs
         self.device = self.sim.device
+        self.num_variants = self._set_ground_variants(floor)
         self.dt = self.sim.control_dt
         self.free_root = self.body.free_root
         self.forward_axis = torch.as_tensor(self.body.info.forward_axis, dtype=torch.float32, device=self.device)
@@ -137,8 +155,28 @@ class ImitationTask:
         self.prev_action = torch.zeros(n, self.act_dim, device=self.device)
         self.prev_rel = torch.zeros(n, len(self.body.mimic_site_ids), 3, device=self.device)
         self.episode_return = torch.zeros(n, device=self.device)
+        self.anchor = torch.zeros(n, 3, device=self.device)  # the reference's horizontal shift (follow_radius)
         self._setup()
         self.obs_dim = self.reset().shape[1]
+        # A task that appends inputs to another's observation names that one's size here, so a
+        # policy trained on it can be fine-tuned with the new inputs (`widen_inputs`).
+        self.extends_obs_of: int | None = None
+
+    def _set_ground_variants(self, floor: Floor | None) -> int:
+        """Hand the simulator its ground variants (see `ground_variants`); return how many."""
+        cfg = self.cfg
+        if cfg.ground_variants < 1:
+            raise ConfigError(f"ground_variants must be at least 1, got {cfg.ground_variants}")
+        if cfg.ground_variants == 1 and not cfg.friction_range:
+            return 1
+        rng = np.random.default_rng(cfg.seed)
+        models = []
+        for k in range(cfg.ground_variants):
+            ground = dataclasses.replace(floor, seed=cfg.terrain_seed + k) if isinstance(floor, RoughTerrain) else floor
+            mu = float(rng.uniform(*cfg.friction_range)) if cfg.friction_range else None
+            models.append(ground_variant(self.body.model, ground or Floor(), mu))
+        self.sim.set_variants(models)
+        return len(models)
 
     def _setup(self) -> None:
         """Hook for subclasses: runs once the body, simulator and reference exist, before the first reset."""
@@ -170,12 +208,19 @@ class ImitationTask:
             return
         clip, start = self._sample_starts(len(ids))
         frame = self.ref.at(start, clip)
+        if self.num_variants > 1:
+            if len(ids) == self.num_envs:  # a full reset: environment i on variant i % K
+                variants = torch.arange(self.num_envs, device=self.device) % self.num_variants
+            else:
+                variants = torch.randint(self.num_variants, (len(ids),), generator=self.generator).to(self.device)
+            self.sim.assign_variants(ids, variants)
         self.sim.reset(ids, frame.qpos, frame.qvel, None)
         self.clip[ids] = clip
         self.start[ids] = start
         self.t[ids] = 0
         self.prev_action[ids] = 0.0
         self.episode_return[ids] = 0.0
+        self.anchor[ids] = 0.0
         self.prev_rel[ids] = self.ref.at(start - 1, clip).rel_site_pos
 
     def reset(self) -> torch.Tensor:
@@ -193,8 +238,8 @@ class ImitationTask:
             parts += [s.qpos[:, 2:3], gravity, to_frame(heading, s.qvel[:, :3]), s.qvel[:, 3:6]]
         parts += [s.qpos[:, self.joint_qadr], 0.1 * s.qvel[:, self.joint_vadr]]
         parts += [s.muscle_length, 0.1 * s.muscle_velocity, 1e-3 * s.muscle_force, s.act]
-        fut = self.ref.at(
-            self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0), self.clip.unsqueeze(1)
+        fut = self._anchored(
+            self.ref.at(self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0), self.clip.unsqueeze(1))
         )  # (N, K)
         ref_root_local = to_frame(heading, fut.root_pos - root.unsqueeze(1))
         parts += [
@@ -211,6 +256,28 @@ class ImitationTask:
     def _safe_observe(self, s: SimState, frame: Frame) -> torch.Tensor:
         """Observations with non-finite values zeroed: an unstable environment must not poison the batch."""
         return torch.nan_to_num(self._observe(s, frame), nan=0.0, posinf=0.0, neginf=0.0)
+
+    # --- the reference's place (follow_radius) ---------------------------------------------
+    def _anchored(self, ref: ReferenceFrame) -> ReferenceFrame:
+        """The reference shifted by each environment's anchor (leading dims (N, ...))."""
+        if not self.cfg.follow_radius or not self.free_root:
+            return ref
+        shift = self.anchor.view(self.num_envs, *([1] * (ref.root_pos.dim() - 2)), 3)
+        qpos = ref.qpos.clone()
+        qpos[..., :3] += shift
+        return dataclasses.replace(
+            ref, qpos=qpos, root_pos=ref.root_pos + shift, site_pos=ref.site_pos + shift.unsqueeze(-2)
+        )
+
+    def _follow(self, s: SimState, ref: ReferenceFrame) -> ReferenceFrame:
+        """Move the anchors so no pelvis is further than follow_radius from its reference's
+        (horizontally), and return the reference where it now is."""
+        radius = self.cfg.follow_radius
+        if radius and self.free_root:
+            gap = s.site_pos[:, 0, :2] - (ref.root_pos[:, :2] + self.anchor[:, :2])
+            dist = gap.norm(dim=1, keepdim=True)
+            self.anchor[:, :2] += gap * (dist - radius).clamp_min(0.0) / dist.clamp_min(1e-9)
+        return self._anchored(ref)
 
     # --- reward and termination -----------------------------------------------------------
     def _errors(
@@ -249,7 +316,7 @@ class ImitationTask:
         self.t += 1
         s = self.sim.state()
         frame = self._frame(s.qpos, s.site_pos)
-        ref = self.ref.at(self.start + self.t, self.clip)
+        ref = self._follow(s, self.ref.at(self.start + self.t, self.clip))
         errors, site_dev, root_dev = self._errors(s, frame, ref)
         reward, terms = self._reward(s, frame, ref, errors)
         failed = self._failed(s, site_dev, root_dev)
