@@ -238,9 +238,8 @@ class ImitationTask:
             parts += [s.qpos[:, 2:3], gravity, to_frame(heading, s.qvel[:, :3]), s.qvel[:, 3:6]]
         parts += [s.qpos[:, self.joint_qadr], 0.1 * s.qvel[:, self.joint_vadr]]
         parts += [s.muscle_length, 0.1 * s.muscle_velocity, 1e-3 * s.muscle_force, s.act]
-        fut = self._anchored(
-            self.ref.at(self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0), self.clip.unsqueeze(1))
-        )  # (N, K)
+        frames = self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0)
+        fut = self._anchored(self.ref.at(frames, self.clip.unsqueeze(1)))  # (N, K)
         ref_root_local = to_frame(heading, fut.root_pos - root.unsqueeze(1))
         parts += [
             fut.rel_site_pos.flatten(1),
