@@ -9,10 +9,19 @@ from biomimic.cli import main
 from biomimic.policies import shipped_policies, shipped_policy
 
 
-def test_a_shipped_policy_is_a_run_folder():
-    assert "legs22-walk" in shipped_policies()
-    path = shipped_policy("legs22-walk")
-    assert (path / "config.json").is_file() and (path / "checkpoints" / "latest.pt").is_file()
+def test_shipped_policies_are_run_folders_and_the_presets_start_from_them():
+    from biomimic.learn.presets import PRESETS, preset
+    from biomimic.learn.train import load_run_config
+    from biomimic.policies import resolve_policy
+
+    assert {"legs22-walk", "walk-level", "walk-rough"} <= set(shipped_policies())
+    for name in shipped_policies():
+        path = shipped_policy(name)
+        assert (path / "config.json").is_file() and (path / "checkpoints" / "latest.pt").is_file()
+        assert (path / "checkpoints" / "latest.pt").stat().st_size < 4_000_000  # small files
+    for name in PRESETS:
+        assert resolve_policy(preset(name).init_from) == shipped_policy(preset(name).init_from)
+    assert load_run_config(shipped_policy("walk-rough")).task.terrain == "rough"
 
 
 def test_gait_report_on_both_terrains(tmp_path):
@@ -56,6 +65,7 @@ def test_study_report_puts_the_recipes_and_terrains_side_by_side(tmp_path, capsy
     targets = text.split("## Against the study's targets")[1].split("##")[0]
     assert "- walk-level on level: 2/2 episodes walk the full time (target 2/2): met" in targets
     assert "walk-rough on rough:" in targets and "stance-muscle activation" in targets
+    assert "walk-level on rough (the thesis' experiment, no target)" in targets
     assert "walk-level on level: 2/2" in capsys.readouterr().out
     assert main(["gait-study", "--walk-level", str(tmp_path / "nothing" / "here")]) == 2
 

@@ -37,6 +37,7 @@ class Roles:
 
     level: str | None = None  # walks the full time on level ground, speed, RMSE
     rough: str | None = None  # walks the full time on rough ground
+    transfer: str | None = None  # the level policy on rough ground (the thesis' experiment; no target)
     activation: tuple[tuple[str, str], ...] = ()  # (level, rough) pairs of one policy
     learning_runs: dict[str, Path] = field(default_factory=dict)  # name -> run folder
 
@@ -52,6 +53,11 @@ def target_checks(results: dict[str, dict], roles: Roles, reference_speed: float
         need = int(np.ceil(share * n))
         lines.append(f"- {label}: {r['walked_full']}/{n} episodes walk the full time (target {need}/{n}): "
                      f"{'met' if r['walked_full'] >= need else 'not met'}")  # fmt: skip
+    if roles.transfer in results:
+        r = results[roles.transfer]
+        walked = f"{r['walked_full']}/{len(r['episodes'])} walk the full time"
+        lasted = f"mean {_fmt(r['survival_s_mean'], 1)} s, {_fmt(r['cycles_mean'], 1)} cycles"
+        lines.append(f"- {roles.transfer} (the thesis' experiment, no target): {walked}, {lasted}")
     level = results.get(roles.level)
     if level is not None:
         speed = level["speed_m_s"]
@@ -267,6 +273,7 @@ def study_report(runs: dict[str, Path], cfg, out_dir: Path, progress: bool = Tru
     roles = Roles(
         level="walk-level on level" if "walk-level" in runs else None,
         rough="walk-rough on rough" if "walk-rough" in runs else None,
+        transfer="walk-level on rough" if "walk-level" in runs else None,
         activation=tuple((f"{n} on level", f"{n} on rough") for n in runs),
         learning_runs=dict(runs),
     )
