@@ -143,3 +143,7 @@ def test_follow_radius_pulls_the_reference_along_with_a_lagging_body():
             assert (task.anchor[2] == 0).all() and (task.anchor[1] == 0).all()
         else:
             torch.testing.assert_close(gap, lag.norm(dim=1))
+    from biomimic.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="follow_radius"):
+        ImitationTask(ImitationConfig(num_envs=2, nthread=1, follow_radius=-0.1))

@@ -49,3 +49,24 @@ def test_imitation_task_trains_on_a_motion_library(tmp_path):
     assert len(rows) == 3 and (run / "checkpoints" / "latest.pt").is_file()
     trainer = Trainer(tc, run, resume=True)
     assert trainer.task.ref.num_clips == 4
+
+
+def test_mean_root_height_covers_every_clip():
+    """The standing height fall thresholds use averages every clip's frames, not clip 0's."""
+    import torch
+
+    from biomimic.bodies import load_body
+    from biomimic.motion.library import load_motion
+    from biomimic.tasks.reference import ReferenceTrajectory
+
+    body = load_body("legs22")
+    walk = load_motion("walk", "legs22")
+    low = load_motion("walk", "legs22")
+    low.qpos = low.qpos.copy()
+    low.qpos[:, 2] -= 0.1
+    cpu, rel = torch.device("cpu"), lambda q, p: p - p[:, :1]
+    ref = ReferenceTrajectory([walk, low], body.model, body.mimic_site_ids, 0.01, cpu, rel)
+    one = ReferenceTrajectory([walk], body.model, body.mimic_site_ids, 0.01, cpu, rel)
+    n0, n1 = (int(n) for n in ref.lengths)
+    expected = (n0 * one.mean_root_height() + n1 * (one.mean_root_height() - 0.1)) / (n0 + n1)
+    assert abs(ref.mean_root_height() - expected) < 1e-4

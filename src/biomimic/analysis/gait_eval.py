@@ -8,7 +8,6 @@ the body walks and how, not how closely it follows the reference.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,12 +26,9 @@ from biomimic.analysis.gait import (
     rmse,
     spatiotemporal,
 )
-from biomimic.learn.checkpoint import load_checkpoint
-from biomimic.learn.ppo import PPO
-from biomimic.learn.train import load_run_config
+from biomimic.analysis.policy import load_policy
 from biomimic.motion.library import load_motion
 from biomimic.motion.quality import foot_heights
-from biomimic.tasks.imitation import make_task
 
 GAIT_JOINTS = ("hip_flexion", "hip_adduction", "knee_angle", "ankle_angle")
 SIDES = {"right": "r", "left": "l"}
@@ -95,27 +91,29 @@ def _joint_signals(model: mujoco.MjModel, opensim_signs: dict) -> dict[str, tupl
 
 
 def rollout(run_dir: Path, terrain: str, cfg: GaitEvalConfig, progress: bool = True) -> tuple[Trace, object]:
-    run = load_run_config(run_dir)
     steps = int(round(cfg.seconds * 100))
-    t = run.task
-    t.num_envs, t.seed, t.max_episode_steps = cfg.episodes, cfg.seed, steps + 10
-    t.site_deviation_threshold = t.root_deviation_threshold = math.inf
-    t.terrain, t.terrain_height, t.terrain_seed = terrain, cfg.rough_height, cfg.terrain_seed
-    t.ground_variants = cfg.episodes if terrain == "rough" else 1
-    t.friction_range = ()  # the scene's friction: the same ground contact as level ground
-    task = make_task(t)
-    ppo = PPO(task.obs_dim, task.act_dim, run.ppo)
-    ppo.load_state_dict(load_checkpoint(run_dir, cfg.checkpoint)["ppo"])
-    ppo.agent.eval()
-    torch.set_num_threads(run.torch_threads or os.cpu_count() or 1)
-    standing = float(task.ref.at(torch.arange(task.ref.num_frames)).qpos[:, 2].mean())
+    _, task, ppo = load_policy(
+        Path(run_dir),
+        cfg.episodes,
+        steps + 10,
+        cfg.seed,
+        cfg.checkpoint,
+        site_deviation_threshold=math.inf,
+        root_deviation_threshold=math.inf,
+        terrain=terrain,
+        terrain_height=cfg.rough_height,
+        terrain_seed=cfg.terrain_seed,
+        ground_variants=cfg.episodes if terrain == "rough" else 1,
+        friction_range=(),  # the scene's friction: the same ground contact as level ground
+    )
+    fall_height = cfg.fall_height_fraction * task.ref.mean_root_height()
     obs = task.reset()
     alive = torch.ones(cfg.episodes, dtype=torch.bool)
     rec = {k: [] for k in ("qpos", "qvel", "act", "torque", "foot_force", "alive")}
     for _ in tqdm(range(steps), desc=f"gait {terrain}", disable=not progress):
         obs, _, terminated, _, _ = task.step(ppo.act_deterministic(obs))
         s = task.sim.state()
-        fell = s.qpos[:, 2] < cfg.fall_height_fraction * standing
+        fell = s.qpos[:, 2] < fall_height
         alive &= ~(fell | terminated)
         ff = s.foot_force
         rec["qpos"].append(s.qpos.numpy().copy())

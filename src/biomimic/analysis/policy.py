@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -14,12 +15,13 @@ from biomimic.tasks.imitation import ImitationTask, make_task
 
 
 def load_policy(
-    run_dir: Path, num_envs: int, episode_steps: int, seed: int, checkpoint: str = "latest.pt"
+    run_dir: Path, num_envs: int, episode_steps: int, seed: int, checkpoint: str = "latest.pt", **task_overrides
 ) -> tuple[TrainConfig, ImitationTask, PPO]:
+    """`task_overrides`: ImitationConfig fields to evaluate under other conditions than trained
+    (e.g. another terrain, no tracking terminations)."""
     cfg = load_run_config(run_dir)
-    cfg.task.num_envs = num_envs
-    cfg.task.max_episode_steps = episode_steps
-    cfg.task.seed = seed
+    overrides = {"num_envs": num_envs, "max_episode_steps": episode_steps, "seed": seed, **task_overrides}
+    cfg.task = dataclasses.replace(cfg.task, **overrides)
     state = load_checkpoint(run_dir, checkpoint)
     task = make_task(cfg.task)
     ppo = PPO(task.obs_dim, task.act_dim, cfg.ppo)

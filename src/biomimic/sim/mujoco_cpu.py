@@ -67,7 +67,7 @@ class MujocoCPUSimulator:
             )
         }
         self.batch.reset()
-        self._variants: list[mujoco.MjModel] = []
+        self._variants = np.empty(0, dtype=object)  # ground variants (set_variants), if any
         self._state: SimState | None = None
         self._stale: np.ndarray | None = None  # rows of _state that a reset made out of date
 
@@ -92,13 +92,16 @@ class MujocoCPUSimulator:
             self._stale = ids if self._stale is None else np.union1d(self._stale, ids)
 
     def set_variants(self, models: Sequence[mujoco.MjModel]) -> None:
-        self._variants = list(models)
-        self._variant_of = np.zeros(self.num_envs, dtype=np.int64)
-        self.batch.set_models([self._variants[0]] * self.num_envs)
+        self._variants = np.empty(len(models), dtype=object)
+        self._variants[:] = list(models)
+        self._env_models = np.repeat(self._variants[:1], self.num_envs)
+        self.batch.set_models(list(self._env_models))
 
     def assign_variants(self, env_ids: torch.Tensor, variant_ids: torch.Tensor) -> None:
-        self._variant_of[env_ids.cpu().numpy()] = variant_ids.cpu().numpy()
-        self.batch.set_models([self._variants[k] for k in self._variant_of])  # pointers only: cheap
+        if not len(self._variants):
+            raise ValueError("assign_variants before set_variants: there are no variants to run on")
+        self._env_models[env_ids.cpu().numpy()] = self._variants[variant_ids.cpu().numpy()]
+        self.batch.set_models(list(self._env_models))  # model pointers only: cheap
 
     def step(self, ctrl: torch.Tensor) -> torch.Tensor:
         self._ctrl[:] = ctrl.detach().cpu().double().numpy()

@@ -63,8 +63,7 @@ class GaitTask(ImitationTask):
         # Velocities and sites are compared in the heading frame, where forward is +x, left +y.
         self.heading_forward = torch.tensor([1.0, 0.0, 0.0], device=self.device)
         self.heading_left = torch.tensor([0.0, 1.0, 0.0], device=self.device)
-        frames = self.ref.at(torch.arange(int(self.ref.lengths.sum()), device=self.device))
-        self.fall_height = self.cfg.gait.fall_height_fraction * float(frames.qpos[:, 2].mean())
+        self.fall_height = self.cfg.gait.fall_height_fraction * self.ref.mean_root_height()
 
     def reset(self) -> torch.Tensor:
         self._prev_root_vel = None

@@ -114,6 +114,8 @@ class ImitationTask:
         mu = cfg.friction_range
         if mu and not (len(mu) == 2 and 0 < mu[0] <= mu[1]):
             raise ConfigError(f"friction_range must be (low, high) with 0 < low <= high, got {cfg.friction_range}")
+        if cfg.follow_radius < 0:
+            raise ConfigError(f"follow_radius must be >= 0 (0: off), got {cfg.follow_radius}")
         floor = terrain_floor(cfg.terrain, cfg.terrain_height, cfg.terrain_seed, cfg.terrain_slope)
         self.body = body or load_body(cfg.body, floor)
         model = self.body.model

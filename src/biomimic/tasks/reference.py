@@ -68,6 +68,13 @@ class ReferenceTrajectory:
         self._shapes = {k: v.shape[1:] for k, v in rows[0].items()}
         self._table = torch.cat([torch.cat([v.reshape(v.shape[0], -1) for v in r.values()], dim=1) for r in rows])
 
+    def mean_root_height(self) -> float:
+        """Mean root height over every frame of every clip: the standing height that fall
+        thresholds are fractions of."""
+        clip = torch.repeat_interleave(torch.arange(len(self.lengths), device=self.lengths.device), self.lengths)
+        local = torch.arange(len(clip), device=clip.device) - self.first[clip]
+        return float(self.at(local, clip).qpos[:, 2].mean())
+
     # Single-clip views, for code that tracks one motion.
     @property
     def num_frames(self) -> int:
