@@ -12,7 +12,7 @@ import tyro
 
 from biomimic.analysis.gait_eval import GaitEvalConfig
 from biomimic.benchmark import BenchConfig
-from biomimic.errors import BioMimicError
+from biomimic.errors import BioMimicError, ConfigError
 from biomimic.learn.train import TrainConfig
 from biomimic.motion.ablation import AblationConfig
 from biomimic.motion.benchmark import RetargetBenchConfig
@@ -49,6 +49,9 @@ class TrainGait:
     from_scratch: bool = False
     """Train from random weights instead (walk-level: 12 M steps)."""
     total_steps: int | None = None
+    curriculum: tuple[float, ...] | None = None
+    """Rough-terrain heights (m) trained in turn (default: the preset's, walk-rough 0.02 0.04
+    0.06); one height, e.g. `--curriculum 0.06`, goes on training a rough policy at that height."""
     runs_dir: str = "runs"
     run_name: str = ""
     progress: bool = True
@@ -64,6 +67,10 @@ class TrainGait:
             cfg.init_from = self.init_from
         if self.total_steps:
             cfg.ppo.total_steps = self.total_steps
+        if self.curriculum is not None:
+            if cfg.task.terrain != "rough":
+                raise ConfigError(f"--curriculum needs a rough-ground preset, not {self.preset!r}")
+            cfg.terrain_curriculum = self.curriculum
         print(f"run folder: {train(cfg)}")
 
 

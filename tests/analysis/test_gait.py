@@ -82,3 +82,11 @@ def test_spatiotemporal_of_a_known_walk():
     assert st.cadence_steps_min == pytest.approx(120.0)
     assert st.stance_fraction == pytest.approx(0.6)
     assert st.cycles == 3 + 3  # heel strikes at 10..310 and 60..360
+
+
+def test_cycle_phase_of_start_frames():
+    from biomimic.analysis.gait_eval import cycle_phase_pct
+
+    strikes = np.array([10, 110, 210, 310])
+    phases = cycle_phase_pct(np.array([10, 60, 109, 5, 235]), strikes)
+    np.testing.assert_allclose(phases, [0.0, 50.0, 99.0, 95.0, 25.0])

@@ -28,10 +28,15 @@ def test_gait_report_on_both_terrains(tmp_path):
     run = tmp_path / "run"
     shutil.copytree(shipped_policy("legs22-walk"), run)
     path, results = gait_report(
-        run, ("level", "rough"), GaitEvalConfig(episodes=2, seconds=2.0), tmp_path / "gait", False
+        run,
+        ("level", "rough"),
+        GaitEvalConfig(episodes=2, seconds=2.0, start_sweep=4, sweep_seconds=1.0),
+        tmp_path / "gait",
+        False,
     )
     text = path.read_text()
-    for heading in ("Survival", "Joint angles, level", "Joint angles, rough", "Muscle activation", "Learning curves"):
+    headings = ("Survival", "Start robustness", "Joint angles, level", "Joint angles, rough", "Muscle activation")
+    for heading in (*headings, "Learning curves"):
         assert heading in text
     for png in ("angles_level.png", "angles_rough.png", "activation_rough.png", "learning_curves_run.png"):
         assert (tmp_path / "gait" / png).stat().st_size > 1000
@@ -39,6 +44,10 @@ def test_gait_report_on_both_terrains(tmp_path):
     assert set(saved) == {"level", "rough"} and len(saved["level"]["episodes"]) == 2
     assert all(0 < ep["survival_s"] <= 2.0 for ep in saved["rough"]["episodes"])
     assert set(results["level"]["activation"]) == set(results["rough"]["activation"])
+    sweep = saved["level"]["start_sweep"]
+    assert sweep["starts"] == 4 and 0 <= sweep["walked"] <= 4
+    assert len(sweep["failed_phase_pct"]) == 4 - sweep["walked"]
+    assert all(0 <= p < 100 for p in sweep["failed_phase_pct"])
 
 
 def test_study_report_puts_the_recipes_and_terrains_side_by_side(tmp_path, capsys):

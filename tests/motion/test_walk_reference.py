@@ -52,3 +52,13 @@ def test_coupled_joints_are_consistent(walk, legs22):
         mujoco.mj_forward(m, d)
         eq_rows = d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
         assert np.abs(d.efc_pos[eq_rows]).max() < 1e-5  # micrometres: interpolation between solved frames
+
+
+def test_velocities_have_no_spikes(walk):
+    """Reference-state starts take the walk's velocities: no IK pin switch may show up as a
+    spike (a pelvis falling at 1.7 m/s, 11 rad/s at a joint, before they were smoothed), and the
+    velocities still carry the body as far as the motion goes."""
+    assert np.abs(walk.qvel[:, 2]).max() < 0.6  # pelvis height, m/s (about 0.3 in people)
+    assert np.abs(walk.qvel[:, 6:]).max() < 8.0  # joints, rad/s (swing knee about 7)
+    advance = walk.qvel[:, 0].sum() / walk.fps  # a whole number of cycles
+    assert abs(advance - walk.loop_offset[0]) < 0.005 * walk.loop_offset[0]

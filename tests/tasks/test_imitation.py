@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import torch
 
+from biomimic.errors import ConfigError
 from biomimic.tasks import ImitationConfig, ImitationTask
 
 
@@ -147,3 +148,40 @@ def test_follow_radius_pulls_the_reference_along_with_a_lagging_body():
 
     with pytest.raises(ConfigError, match="follow_radius"):
         ImitationTask(ImitationConfig(num_envs=2, nthread=1, follow_radius=-0.1))
+
+
+def test_start_segments_send_episodes_where_they_fail():
+    """With the walk's start frames in four parts, episodes that ended early from the third part
+    make that part come up most; finished episodes update the part they started in."""
+    task = ImitationTask(ImitationConfig(num_envs=64, nthread=2, max_episode_steps=1, seed=0, start_segments=4))
+    span = int(task._start_span(torch.zeros(1, dtype=torch.long)))
+    for _ in range(60):
+        task.sampler.update(torch.tensor([0, 1, 2, 3]), torch.tensor([False, False, True, False]))
+    task.reset()
+    part = task.start * 4 // span
+    assert (task.segment == part).all()
+    assert (part == 2).float().mean() > 0.7
+    assert (part != 2).any()  # the solved parts still come up
+
+    task.sampler.failure_rate[:] = 1.0
+    started = task.segment.clone()
+    task.step(torch.zeros(64, task.act_dim))  # one-step episodes: all end unfailed
+    tried = torch.zeros(4, dtype=torch.bool)
+    tried[started] = True
+    assert (task.sampler.failure_rate[tried] < 1.0).all() and (task.sampler.failure_rate[~tried] == 1.0).all()
+
+
+def test_start_segments_must_be_positive():
+    with pytest.raises(ConfigError, match="start_segments"):
+        ImitationTask(ImitationConfig(num_envs=2, start_segments=0))
+
+
+def test_reset_at_given_start_frames(task):
+    starts = torch.tensor([0, 50, 100, 150, 200, 250])
+    task.reset(starts)
+    assert (task.start == starts).all()
+    torch.testing.assert_close(task.sim.state().qpos, task.ref.at(starts).qpos, atol=1e-5, rtol=0)
+    with pytest.raises(ConfigError, match="starts"):
+        task.reset(torch.tensor([0, 1]))
+    with pytest.raises(ConfigError, match="starts"):
+        task.reset(torch.full((6,), int(task.ref.lengths[0])))

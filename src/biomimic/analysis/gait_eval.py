@@ -28,6 +28,7 @@ from biomimic.analysis.gait import (
 )
 from biomimic.analysis.policy import load_policy
 from biomimic.motion.library import load_motion
+from biomimic.motion.motion import Motion
 from biomimic.motion.quality import foot_heights
 
 GAIT_JOINTS = ("hip_flexion", "hip_adduction", "knee_angle", "ankle_angle")
@@ -62,6 +63,11 @@ class GaitEvalConfig:
     """Fall when the pelvis is below this fraction of its standing height (the thesis' 0.8 m on
     its model's ~0.93 m standing pelvis)."""
     checkpoint: str = "latest.pt"
+    start_sweep: int = 0
+    """Also walk this many episodes from start frames spread evenly over the reference walk
+    (`sweep_seconds` each) and report which phases of the gait cycle the policy falls from:
+    start robustness apart from gait robustness. 0: no sweep."""
+    sweep_seconds: float = 5.0
 
 
 @dataclass
@@ -90,11 +96,21 @@ def _joint_signals(model: mujoco.MjModel, opensim_signs: dict) -> dict[str, tupl
     return out
 
 
-def rollout(run_dir: Path, terrain: str, cfg: GaitEvalConfig, progress: bool = True) -> tuple[Trace, object]:
-    steps = int(round(cfg.seconds * 100))
+def rollout(
+    run_dir: Path,
+    terrain: str,
+    cfg: GaitEvalConfig,
+    progress: bool = True,
+    start_fractions: np.ndarray | None = None,
+    seconds: float | None = None,
+) -> tuple[Trace, object]:
+    """`cfg.episodes` episodes from seeded reference-state starts, or one from each of
+    `start_fractions` (0-1) of the way through the reference."""
+    steps = int(round((seconds or cfg.seconds) * 100))
+    episodes = cfg.episodes if start_fractions is None else len(start_fractions)
     _, task, ppo = load_policy(
         Path(run_dir),
-        cfg.episodes,
+        episodes,
         steps + 10,
         cfg.seed,
         cfg.checkpoint,
@@ -103,12 +119,15 @@ def rollout(run_dir: Path, terrain: str, cfg: GaitEvalConfig, progress: bool = T
         terrain=terrain,
         terrain_height=cfg.rough_height,
         terrain_seed=cfg.terrain_seed,
-        ground_variants=cfg.episodes if terrain == "rough" else 1,
+        ground_variants=episodes if terrain == "rough" else 1,
         friction_range=(),  # the scene's friction: the same ground contact as level ground
     )
     fall_height = cfg.fall_height_fraction * task.ref.mean_root_height()
-    obs = task.reset()
-    alive = torch.ones(cfg.episodes, dtype=torch.bool)
+    starts = None
+    if start_fractions is not None:
+        starts = (torch.as_tensor(start_fractions) * int(task.ref.lengths[0])).long()
+    obs = task.reset(starts)
+    alive = torch.ones(episodes, dtype=torch.bool)
     rec = {k: [] for k in ("qpos", "qvel", "act", "torque", "foot_force", "alive")}
     for _ in tqdm(range(steps), desc=f"gait {terrain}", disable=not progress):
         obs, _, terminated, _, _ = task.step(ppo.act_deterministic(obs))
@@ -128,21 +147,54 @@ def rollout(run_dir: Path, terrain: str, cfg: GaitEvalConfig, progress: bool = T
     return Trace(dt=task.dt, muscle_names=task.body.muscle_names, **arrays), task
 
 
-def reference_cycles(body_name: str, model, opensim_signs: dict) -> dict[str, np.ndarray]:
-    """(C, 101) cycle curves of each gait joint of the body's bundled walk (degrees, OpenSim
-    signs), cycles cut at its own heel strikes (a sole point reaching the floor)."""
+def start_sweep(run_dir: Path, terrain: str, cfg: GaitEvalConfig, progress: bool = True) -> dict:
+    """Start robustness apart from gait robustness: `cfg.start_sweep` episodes of
+    `cfg.sweep_seconds` from start frames spread evenly over the reference walk; how many
+    walk, and the gait phase (% of the reference cycle after its right heel strike) of those
+    that fall."""
+    fractions = np.arange(cfg.start_sweep) / cfg.start_sweep
+    trace, task = rollout(run_dir, terrain, cfg, progress, start_fractions=fractions, seconds=cfg.sweep_seconds)
+    starts = task.start.cpu().numpy()
+    walked = trace.alive[-1]
+    _, events = reference_events(task.body.info.name, task.body.model)
+    phases = cycle_phase_pct(starts[~walked], events["right"].heel_strikes)
+    return {
+        "starts": len(starts),
+        "walked": int(walked.sum()),
+        "seconds": cfg.sweep_seconds,
+        "failed_start_frames": starts[~walked].tolist(),
+        "failed_phase_pct": [round(float(p), 1) for p in phases],
+        "failed_survival_s": [round(float(t), 2) for t in trace.alive.sum(axis=0)[~walked] * trace.dt],
+    }
+
+
+def cycle_phase_pct(frames: np.ndarray, strikes: np.ndarray) -> np.ndarray:
+    """Where each frame lies in its gait cycle (0-100 %), given the heel-strike frames of a
+    periodic walk."""
+    period = float(np.median(np.diff(strikes)))
+    return 100.0 * np.remainder(np.asarray(frames, dtype=float) - strikes[0], period) / period
+
+
+def reference_events(body_name: str, model) -> tuple[Motion, dict[str, GaitEvents]]:
+    """The body's bundled walk at the 100 Hz control rate and its gait events per side (a sole
+    point of the foot within 5 mm of the floor is contact)."""
     walk = load_motion("walk", body_name).resample(100.0, model)
     heights = foot_heights(model, walk.qpos)
+    return walk, {side: detect_events(1000.0 * (heights[:, k] < 0.005), 0.01) for k, side in enumerate(SIDES)}
+
+
+def reference_cycles(body_name: str, model, opensim_signs: dict) -> dict[str, np.ndarray]:
+    """(C, 101) cycle curves of each gait joint of the body's bundled walk (degrees, OpenSim
+    signs), cycles cut at its own heel strikes."""
+    walk, events = reference_events(body_name, model)
     signals = _joint_signals(model, opensim_signs)
     out = {}
     for side, s in SIDES.items():
-        contact = heights[:, 0 if side == "right" else 1] < 0.005
-        ev = detect_events(1000.0 * contact, 0.01)
         for joint in GAIT_JOINTS:
             name = f"{joint}_{s}"
             if name in signals:
                 qadr, _, sign = signals[name]
-                out[name] = cycle_curves(np.rad2deg(sign * walk.qpos[:, qadr]), ev.heel_strikes)
+                out[name] = cycle_curves(np.rad2deg(sign * walk.qpos[:, qadr]), events[side].heel_strikes)
     return out
 
 

@@ -154,6 +154,27 @@ def survival_table(results: dict[str, dict]) -> list[str]:
     return lines
 
 
+def start_sweep_table(results: dict[str, dict]) -> list[str]:
+    """Start robustness (`--start-sweep`): which start phases a policy falls from."""
+    swept = {label: r["start_sweep"] for label, r in results.items() if "start_sweep" in r}
+    if not swept:
+        return []
+    lines = [
+        "",
+        "## Start robustness",
+        "",
+        "Episodes from start frames spread evenly over the reference walk, each as long as stated; the phase "
+        "is where the start lies in the reference's gait cycle (0 % = right heel strike).",
+        "",
+        "| policy / terrain | starts that walk | episode (s) | phases fallen from (% of cycle) |",
+        "|---|---|---|---|",
+    ]
+    for label, sw in swept.items():
+        phases = ", ".join(f"{p:.0f}" for p in sorted(sw["failed_phase_pct"])) or "none"
+        lines.append(f"| {label} | {sw['walked']}/{sw['starts']} | {sw['seconds']:g} | {phases} |")
+    return lines
+
+
 def angles_section(label: str, r: dict, reference: dict, out_dir: Path, header: str) -> list[str]:
     """Figure 4.2-style curves, Table 4.1-style RMSE and the joint work of one result."""
     png = plot_angles(r, reference, f"{header}: {label}", out_dir / f"angles_{_slug(label)}.png")
@@ -208,6 +229,7 @@ def write_report(
     if reference_speed is not None:
         lines += ["## Against the study's targets", "", *target_checks(results, roles, reference_speed), ""]
     lines += ["## Survival and spatio-temporal figures", "", *survival_table(results)]
+    lines += start_sweep_table(results)
     for label, r in results.items():
         lines += angles_section(label, r, reference, out_dir, header)
     for a, b in roles.activation:
@@ -240,7 +262,7 @@ def _header(name: str, cfg) -> str:
 def evaluate(evaluations: dict[str, tuple[Path, str]], cfg, progress: bool = True) -> tuple[dict, dict, float]:
     """Roll each (run, terrain) out and analyse it: results by label, the reference cycles and
     the reference walking speed."""
-    from biomimic.analysis.gait_eval import analyse, reference_cycles, rollout
+    from biomimic.analysis.gait_eval import analyse, reference_cycles, rollout, start_sweep
     from biomimic.motion.library import load_motion
 
     results, reference, task = {}, None, None
@@ -249,6 +271,8 @@ def evaluate(evaluations: dict[str, tuple[Path, str]], cfg, progress: bool = Tru
         if reference is None:
             reference = reference_cycles(task.body.info.name, task.body.model, task.body.info.opensim_signs)
         results[label] = analyse(trace, task, reference)
+        if cfg.start_sweep:
+            results[label]["start_sweep"] = start_sweep(Path(run_dir), terrain, cfg, progress)
     speed = float(load_motion("walk", task.body.info.name).metadata.get("speed_m_s", float("nan")))
     return results, reference, speed
 

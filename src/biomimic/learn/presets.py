@@ -26,6 +26,10 @@ PRESETS = ("walk-level", "walk-rough")
 # The reference is pulled along with the body beyond 0.25 m (less than the 0.4 m root
 # termination): a 20 s walk a little slower than the reference stays in the states trained on.
 FOLLOW = 0.25
+# Start frames in 30 parts (about a fifth of a gait cycle each), each sampled by its own recent
+# failure rate: a policy that never flexes its stance knee fails from the starts where the
+# reference has it flexed (loading response), and those starts then come up more often.
+START_SEGMENTS = 30
 
 
 def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> TrainConfig:
@@ -35,7 +39,9 @@ def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> T
     symmetry = 1.0 if recipe == "tracking" else 0.0
     scratch = from_scratch or recipe == "thesis"
     if name == "walk-level":
-        task = ImitationConfig(body="legs22", motion="walk", gait=gait, follow_radius=FOLLOW)
+        task = ImitationConfig(
+            body="legs22", motion="walk", gait=gait, follow_radius=FOLLOW, start_segments=START_SEGMENTS
+        )
         steps = 12_000_000 if scratch else 3_000_000
         ppo = PPOConfig(total_steps=steps, symmetry_coef=symmetry)
         return TrainConfig(task=task, ppo=ppo, init_from="" if scratch else "legs22-walk")
@@ -47,6 +53,7 @@ def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> T
             motion="walk",
             gait=gait,
             follow_radius=FOLLOW,
+            start_segments=START_SEGMENTS,
             terrain="rough",
             ground_variants=16,
             friction_range=(0.6, 1.2),

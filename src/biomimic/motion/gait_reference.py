@@ -94,6 +94,23 @@ class PeriodicFit:
         return terms[:, 0].real + 2 * terms[:, 1:].real.sum(axis=1)
 
 
+# Why velocities are smoothed: the stance IK pins a heel or toe in the frame its window opens or
+# closes, so the pose steps by up to ~1.6 cm of pelvis height and a few degrees in one frame at
+# those switches (smoothing the poses instead lets the pinned feet slide). Differenced as they
+# are, the steps gave velocity spikes of 1.7 m/s (pelvis) and 11 rad/s (joints): the state an
+# episode starting on such a frame was thrown into.
+VELOCITY_SMOOTHING_S = 0.015
+
+
+def smooth_periodic(x: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian smoothing (sigma in samples) along axis 0 of a sequence that repeats."""
+    radius = int(3 * sigma)
+    kernel = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    kernel /= kernel.sum()
+    padded = np.concatenate([x[-radius:], x, x[:radius]]) if radius else x
+    return np.stack([np.convolve(padded[:, c], kernel, mode="valid") for c in range(x.shape[1])], axis=1)
+
+
 def _quat(axis: int, angle: np.ndarray) -> np.ndarray:
     q = np.zeros((len(angle), 4))
     q[:, 0] = np.cos(angle / 2)
@@ -203,6 +220,7 @@ def build_walk(
     qvel = np.empty((frames.shape[0], model.nv))
     for t in range(frames.shape[0]):
         mujoco.mj_differentiatePos(model, qvel[t], 2.0 / fps, wrap[t], wrap[t + 2])
+    qvel = smooth_periodic(qvel, VELOCITY_SMOOTHING_S * fps)
 
     cycle_phase = (np.arange(frames.shape[0]) % frames_per_cycle) / frames_per_cycle
     stance = stance_labels(table, cycle_phase, harmonics)

@@ -65,9 +65,9 @@ class GaitTask(ImitationTask):
         self.heading_left = torch.tensor([0.0, 1.0, 0.0], device=self.device)
         self.fall_height = self.cfg.gait.fall_height_fraction * self.ref.mean_root_height()
 
-    def reset(self) -> torch.Tensor:
+    def reset(self, starts: torch.Tensor | None = None) -> torch.Tensor:
         self._prev_root_vel = None
-        return super().reset()
+        return super().reset(starts)
 
     # --- observations ----------------------------------------------------------------------
     def _observe(self, s: SimState, frame: Frame) -> torch.Tensor:

@@ -55,6 +55,10 @@ class ImitationConfig:
     """Which split list of a motion library to use ('train', 'test' or 'all')."""
     sampling: str = "adaptive"
     """How episodes pick a library clip: 'adaptive' (by recent failure rate) or 'uniform'."""
+    start_segments: int = 1
+    """Equal parts each clip's start frames are cut into, each with its own failure rate for
+    adaptive sampling: with more than one, the starts a policy fails from (a phase of a walk)
+    come up more often, not only the clips."""
     terrain: str = "level"
     """'level' ground, or 'rough': a seeded height field (flat for the first metres)."""
     terrain_height: float = 0.06
@@ -149,10 +153,14 @@ class ImitationTask:
         self.future = torch.as_tensor(cfg.future_steps, device=self.device)
         self.act_dim = model.nu
         self.generator = torch.Generator(device="cpu").manual_seed(cfg.seed)
-        self.sampler = ClipSampler(self.ref.num_clips, cfg.sampling, generator=self.generator)
+        if cfg.start_segments < 1:
+            raise ConfigError(f"start_segments must be at least 1, got {cfg.start_segments}")
+        self.segments = cfg.start_segments
+        self.sampler = ClipSampler(self.ref.num_clips * self.segments, cfg.sampling, generator=self.generator)
         n = self.num_envs
         self.clip = torch.zeros(n, dtype=torch.long, device=self.device)
         self.start = torch.zeros(n, dtype=torch.long, device=self.device)
+        self.segment = torch.zeros(n, dtype=torch.long, device=self.device)  # the sampler's index
         self.t = torch.zeros(n, dtype=torch.long, device=self.device)
         self.prev_action = torch.zeros(n, self.act_dim, device=self.device)
         self.prev_rel = torch.zeros(n, len(self.body.mimic_site_ids), 3, device=self.device)
@@ -197,18 +205,31 @@ class ImitationTask:
 
     # --- reset ----------------------------------------------------------------------------
     def _sample_starts(self, count: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """(clip, start frame) per new episode: a clip from the sampler, a uniform start in it
-        (leaving room for the lookahead in a clip that ends)."""
-        clip = self.sampler.sample(count).to(self.device)
-        length = self.ref.lengths[clip]
-        span = torch.where(self.ref.cyclic_clips[clip], length, (length - 1 - int(self.future.max()) - 10).clamp_min(1))
-        u = torch.rand(count, generator=self.generator).to(self.device)
+        """(clip, start frame) per new episode: a clip segment from the sampler, a uniform start
+        in it (leaving room for the lookahead in a clip that ends)."""
+        segment = self.sampler.sample(count).to(self.device)
+        clip = segment // self.segments
+        span = self._start_span(clip)
+        u = (segment % self.segments + torch.rand(count, generator=self.generator).to(self.device)) / self.segments
         return clip, (u * span).long().clamp_max(span - 1)
 
-    def _reset_envs(self, ids: torch.Tensor) -> None:
+    def _start_span(self, clip: torch.Tensor) -> torch.Tensor:
+        """How many frames of each clip an episode may start on."""
+        length = self.ref.lengths[clip]
+        return torch.where(self.ref.cyclic_clips[clip], length, (length - 1 - int(self.future.max()) - 10).clamp_min(1))
+
+    def _start_segment(self, clip: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
+        span = self._start_span(clip)
+        within = (start * self.segments // span).clamp(0, self.segments - 1)
+        return clip * self.segments + within
+
+    def _reset_envs(self, ids: torch.Tensor, starts: torch.Tensor | None = None) -> None:
         if len(ids) == 0:
             return
-        clip, start = self._sample_starts(len(ids))
+        if starts is None:
+            clip, start = self._sample_starts(len(ids))
+        else:
+            clip, start = torch.zeros_like(starts), starts
         frame = self.ref.at(start, clip)
         if self.num_variants > 1:
             if len(ids) == self.num_envs:  # a full reset: environment i on variant i % K
@@ -219,14 +240,22 @@ class ImitationTask:
         self.sim.reset(ids, frame.qpos, frame.qvel, None)
         self.clip[ids] = clip
         self.start[ids] = start
+        self.segment[ids] = self._start_segment(clip, start)
         self.t[ids] = 0
         self.prev_action[ids] = 0.0
         self.episode_return[ids] = 0.0
         self.anchor[ids] = 0.0
         self.prev_rel[ids] = self.ref.at(start - 1, clip).rel_site_pos
 
-    def reset(self) -> torch.Tensor:
-        self._reset_envs(torch.arange(self.num_envs, device=self.device))
+    def reset(self, starts: torch.Tensor | None = None) -> torch.Tensor:
+        """Start every environment afresh: at sampled reference states, or with `starts` (one
+        frame of the first clip per environment) at those, e.g. to test every phase of a walk."""
+        if starts is not None:
+            starts = torch.as_tensor(starts, dtype=torch.long, device=self.device)
+            length = int(self.ref.lengths[0])
+            if starts.shape != (self.num_envs,) or starts.min() < 0 or starts.max() >= length:
+                raise ConfigError(f"starts must be {self.num_envs} frames in [0, {length}), got {starts.tolist()}")
+        self._reset_envs(torch.arange(self.num_envs, device=self.device), starts)
         s = self.sim.state()
         return self._safe_observe(s, self._frame(s.qpos, s.site_pos))
 
@@ -349,7 +378,7 @@ class ImitationTask:
             "episode_success": truncated[done].clone(),
         }
         ids = torch.nonzero(done).flatten()
-        self.sampler.update(self.clip[ids], terminated[ids])
+        self.sampler.update(self.segment[ids], terminated[ids])
         if len(ids):
             self._reset_envs(ids)
             s = self.sim.state()
