@@ -3,6 +3,8 @@
 import json
 import shutil
 
+import numpy as np
+
 from biomimic.analysis.gait_eval import GaitEvalConfig
 from biomimic.analysis.gait_report import gait_report
 from biomimic.cli import main
@@ -47,6 +49,8 @@ def test_gait_report_on_both_terrains(tmp_path):
     sweep = saved["level"]["start_sweep"]
     assert sweep["starts"] == 4 and 0 <= sweep["walked"] <= 4
     assert len(sweep["failed_phase_pct"]) == 4 - sweep["walked"]
+    assert np.ptp(np.diff(sweep["start_frames"])) <= 1  # spread evenly over the walk
+    assert set(sweep["failed_start_frames"]) <= set(sweep["start_frames"])
     assert all(0 <= p < 100 for p in sweep["failed_phase_pct"])
 
 

@@ -67,3 +67,21 @@ def test_on_the_reference_the_goal_is_met_and_feet_do_not_cross(recipe):
     walking_sideways = ref.qvel.clone()
     walking_sideways[:, :2] = ref.qvel[:, :2].flip(1)  # swap world x and y: forward becomes sideways
     assert task._velocity_goal(SimpleNamespace(qvel=walking_sideways), frame, ref).mean() < 0.1
+
+
+def test_effort_costs_the_mean_squared_activation():
+    """Same starts, same excitations: the effort-weighted reward is lower by exactly
+    weight x mean(act^2), and more so for a policy that excites every muscle fully."""
+    plain = make_task(ImitationConfig(num_envs=8, nthread=1, gait=GaitOptions(recipe="tracking")))
+    costly = make_task(ImitationConfig(num_envs=8, nthread=1, gait=GaitOptions(recipe="tracking", effort_weight=0.5)))
+    gaps = []
+    for level in (-1.0, 1.0):  # excitation 0, then 1
+        plain.reset(), costly.reset()
+        action = torch.full((8, plain.act_dim), level)
+        _, r_plain, _, _, _ = plain.step(action)
+        _, r_costly, _, _, info = costly.step(action)
+        act = costly.sim.state().act
+        torch.testing.assert_close(r_plain - r_costly, 0.5 * act.square().mean(dim=1), atol=1e-6, rtol=0)
+        gaps.append((r_plain - r_costly).mean().item())
+        assert "effort" in info["terms"]
+    assert gaps[1] > gaps[0] + 0.01

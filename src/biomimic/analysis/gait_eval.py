@@ -81,6 +81,7 @@ class Trace:
     torque: np.ndarray
     foot_force: np.ndarray  # (T, N, 2: right, left)
     alive: np.ndarray  # (T, N)
+    start_frames: np.ndarray  # (N,) the reference frame each episode started from
     muscle_names: list[str] = field(default_factory=list)
 
 
@@ -127,6 +128,7 @@ def rollout(
     if start_fractions is not None:
         starts = (torch.as_tensor(start_fractions) * int(task.ref.lengths[0])).long()
     obs = task.reset(starts)
+    start_frames = task.start.cpu().numpy().copy()  # before the task restarts ended episodes
     alive = torch.ones(episodes, dtype=torch.bool)
     rec = {k: [] for k in ("qpos", "qvel", "act", "torque", "foot_force", "alive")}
     for _ in tqdm(range(steps), desc=f"gait {terrain}", disable=not progress):
@@ -144,7 +146,7 @@ def rollout(
         if not alive.any():
             break
     arrays = {k: np.stack(v) for k, v in rec.items()}
-    return Trace(dt=task.dt, muscle_names=task.body.muscle_names, **arrays), task
+    return Trace(dt=task.dt, start_frames=start_frames, muscle_names=task.body.muscle_names, **arrays), task
 
 
 def start_sweep(run_dir: Path, terrain: str, cfg: GaitEvalConfig, progress: bool = True) -> dict:
@@ -154,7 +156,7 @@ def start_sweep(run_dir: Path, terrain: str, cfg: GaitEvalConfig, progress: bool
     that fall."""
     fractions = np.arange(cfg.start_sweep) / cfg.start_sweep
     trace, task = rollout(run_dir, terrain, cfg, progress, start_fractions=fractions, seconds=cfg.sweep_seconds)
-    starts = task.start.cpu().numpy()
+    starts = trace.start_frames
     walked = trace.alive[-1]
     _, events = reference_events(task.body.info.name, task.body.model)
     phases = cycle_phase_pct(starts[~walked], events["right"].heel_strikes)
@@ -162,6 +164,7 @@ def start_sweep(run_dir: Path, terrain: str, cfg: GaitEvalConfig, progress: bool
         "starts": len(starts),
         "walked": int(walked.sum()),
         "seconds": cfg.sweep_seconds,
+        "start_frames": starts.tolist(),
         "failed_start_frames": starts[~walked].tolist(),
         "failed_phase_pct": [round(float(p), 1) for p in phases],
         "failed_survival_s": [round(float(t), 2) for t in trace.alive.sum(axis=0)[~walked] * trace.dt],

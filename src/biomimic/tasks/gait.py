@@ -116,7 +116,12 @@ class GaitTask(ImitationTask):
         if self.recipe == "tracking":
             tracking, terms = super()._reward(s, frame, ref, errors)
             w = self.cfg.gait.goal_weight
-            return (1 - w) * tracking + w * goal, {**terms, "goal": goal}
+            total = (1 - w) * tracking + w * goal
+            terms = {**terms, "goal": goal}
+            if self.cfg.gait.effort_weight > 0:  # a metrics column only for runs that use it
+                terms["effort"] = s.act.square().mean(dim=1)
+                total = total - self.cfg.gait.effort_weight * terms["effort"]
+            return total, terms
         pos_err = s.qpos[:, self.thesis_qadr] - ref.qpos[:, self.thesis_qadr]
         vel_err = s.qvel[:, self.thesis_vadr] - ref.qvel[:, self.thesis_vadr]
         pelvis_err = quat_error(s.qpos[:, 3:7], ref.qpos[:, 3:7])

@@ -39,6 +39,9 @@ class GaitOptions:
     gait-phase input."""
     goal_weight: float = 0.2
     """'tracking': weight of the velocity goal exp(-8 ((vx - vx_ref)^2 + vy^2)) against tracking."""
+    effort_weight: float = 0.0
+    """'tracking': subtract this times the mean squared muscle activation from the reward, a
+    metabolic-cost proxy against co-contraction (0: none, as in MuscleMimic's tracking reward)."""
     fall_height_fraction: float = 0.86
     """End an episode when the pelvis is below this fraction of the reference's mean pelvis height
     (the thesis' 0.8 m threshold on its model's ~0.93 m standing pelvis)."""
