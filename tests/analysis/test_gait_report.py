@@ -100,8 +100,12 @@ def test_export_policy_writes_a_small_run_folder(tmp_path):
     cfg = TrainConfig(task=ImitationConfig(num_envs=4, nthread=1), runs_dir=str(tmp_path), run_name="r", progress=False)
     cfg.ppo.total_steps, cfg.ppo.rollout_steps = 4 * 16, 16
     run = train(cfg)
+    config = json.loads((run / "config.json").read_text())
+    config["init_from"] = str(tmp_path / "elsewhere" / "base-run")  # as if fine-tuned from a run here
+    (run / "config.json").write_text(json.dumps(config))
     out = export_policy(run, tmp_path / "shipped", note="test")
     state = load_checkpoint(out)
     assert "optimizer" not in state["ppo"] and state["global_step"] == 64
     assert load_run_config(out).runs_dir == "runs"
+    assert load_run_config(out).init_from == "base-run"  # no path of the exporting machine
     assert json.loads((out / "policy.json").read_text())["exported_from"] == "r"

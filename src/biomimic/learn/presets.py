@@ -1,15 +1,18 @@
 """Training recipes a user runs with one command (`biomimic train-gait PRESET`).
 
 - `walk-level`: `legs22` on level ground, the gait task's `tracking` recipe (MuscleMimic tracking
-  reward plus a forward-velocity goal, fall termination, gait-phase input) and PPO's
-  mirror-symmetry loss, the reference pulled along with the body (`follow_radius`), fine-tuned
-  for 3 M steps from the shipped `legs22-walk` policy (the foundation's
-  plain tracking run; the phase enters as new zero-weight inputs). `from_scratch` trains it from
-  random weights instead, for 12 M steps.
+  reward plus a forward-velocity goal, an effort cost, fall termination, gait-phase input) and
+  PPO's mirror-symmetry loss, the reference pulled along with the body (`follow_radius`), start
+  phases sampled by failure (`start_segments`), fine-tuned for 7 M steps from the shipped
+  `legs22-walk` policy (the foundation's plain tracking run; the phase enters as new zero-weight
+  inputs). `from_scratch` trains it from random weights instead, for 12 M steps.
 - `walk-rough`: the same task on rough ground, curriculum 0.02 -> 0.04 -> 0.06 m, each episode
-  on one of 16 terrains with its own ground friction (0.6-1.2), fine-tuned
+  on one of 16 terrains with its own ground friction (0.6-1.2), fine-tuned for 9 M steps
   from the shipped `walk-level` policy (or any walk-level run, `--init-from`), as the thesis
   transferred its level policy, but trained on the terrain instead of only tested on it.
+
+The step budgets are those of the shipped policies, which were trained in stages as the options
+were added (docs/gait.md, "Results"), not in one run of the preset.
 
 Either takes `--recipe thesis` for the thesis' own formulation; it has its own observations,
 so it always starts from random weights.
@@ -30,10 +33,14 @@ FOLLOW = 0.25
 # failure rate: a policy that never flexes its stance knee fails from the starts where the
 # reference has it flexed (loading response), and those starts then come up more often.
 START_SEGMENTS = 30
+# Mean squared activation, weighted 0.25 against the tracking reward (`GaitOptions.effort_weight`):
+# without it the fine-tuned policies co-contracted hard (tibialis anterior 0.95, iliopsoas 0.83
+# mean activation on level ground) and so had no room to activate more on rough ground.
+EFFORT = 0.25
 
 
 def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> TrainConfig:
-    gait = GaitOptions(recipe=recipe)
+    gait = GaitOptions(recipe=recipe, effort_weight=EFFORT if recipe == "tracking" else 0.0)
     # The tracking recipe adds the mirror-symmetry loss; the thesis had none (and its observation
     # layout has no mirror map yet).
     symmetry = 1.0 if recipe == "tracking" else 0.0
@@ -42,7 +49,7 @@ def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> T
         task = ImitationConfig(
             body="legs22", motion="walk", gait=gait, follow_radius=FOLLOW, start_segments=START_SEGMENTS
         )
-        steps = 12_000_000 if scratch else 3_000_000
+        steps = 12_000_000 if scratch else 7_000_000
         ppo = PPOConfig(total_steps=steps, symmetry_coef=symmetry)
         return TrainConfig(task=task, ppo=ppo, init_from="" if scratch else "legs22-walk")
     if name == "walk-rough":
@@ -58,7 +65,7 @@ def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> T
             ground_variants=16,
             friction_range=(0.6, 1.2),
         )
-        ppo = PPOConfig(total_steps=4_500_000, symmetry_coef=symmetry)
+        ppo = PPOConfig(total_steps=9_000_000, symmetry_coef=symmetry)
         start = "" if scratch else "walk-level"
         return TrainConfig(task=task, ppo=ppo, terrain_curriculum=(0.02, 0.04, 0.06), init_from=start)
     raise ConfigError(f"unknown preset {name!r}; presets: {', '.join(PRESETS)}")

@@ -40,6 +40,8 @@ def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
     out.mkdir(parents=True, exist_ok=True)
     config = json.loads((Path(run_dir) / "config.json").read_text())
     config["runs_dir"] = "runs"  # not the exporting machine's folder
+    if len(Path(config.get("init_from", "")).parts) > 1:
+        config["init_from"] = Path(config["init_from"]).name  # the run's name, not where it lay
     (out / "config.json").write_text(json.dumps(config, indent=2))
     slim = {
         "ppo": {k: state["ppo"][k] for k in ("agent", "normalizer", "learning_rate")},
