@@ -34,7 +34,7 @@ FOLLOW = 0.25
 # reference has it flexed (loading response), and those starts then come up more often.
 START_SEGMENTS = 30
 # Mean squared activation, weighted 0.25 against the tracking reward (`GaitOptions.effort_weight`):
-# without it the fine-tuned policies co-contracted hard (tibialis anterior 0.95, iliopsoas 0.83
+# without it the fine-tuned policies co-contracted hard (tibialis anterior up to 0.96, iliopsoas 0.83
 # mean activation on level ground) and so had no room to activate more on rough ground.
 EFFORT = 0.25
 
