@@ -90,3 +90,12 @@ def test_cycle_phase_of_start_frames():
     strikes = np.array([10, 110, 210, 310])
     phases = cycle_phase_pct(np.array([10, 60, 109, 5, 235]), strikes)
     np.testing.assert_allclose(phases, [0.0, 50.0, 99.0, 95.0, 25.0])
+
+
+def test_a_start_sweep_needs_starts_and_time(tmp_path):
+    from biomimic.analysis.gait_eval import GaitEvalConfig, start_sweep
+    from biomimic.errors import ConfigError
+
+    for bad in (GaitEvalConfig(start_sweep=-4), GaitEvalConfig(start_sweep=4, sweep_seconds=0.0)):
+        with pytest.raises(ConfigError, match="start sweep"):
+            start_sweep(tmp_path, "level", bad, np.array([0, 100]))

@@ -159,12 +159,12 @@ def test_start_segments_send_episodes_where_they_fail():
         task.sampler.update(torch.tensor([0, 1, 2, 3]), torch.tensor([False, False, True, False]))
     task.reset()
     part = task.start * 4 // span
-    assert (task.segment == part).all()
+    assert (task._start_segment(task.clip, task.start) == part).all()
     assert (part == 2).float().mean() > 0.7
     assert (part != 2).any()  # the solved parts still come up
 
     task.sampler.failure_rate[:] = 1.0
-    started = task.segment.clone()
+    started = task._start_segment(task.clip, task.start)
     task.step(torch.zeros(64, task.act_dim))  # one-step episodes: all end unfailed
     tried = torch.zeros(4, dtype=torch.bool)
     tried[started] = True

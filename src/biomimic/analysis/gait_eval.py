@@ -27,6 +27,7 @@ from biomimic.analysis.gait import (
     spatiotemporal,
 )
 from biomimic.analysis.policy import load_policy
+from biomimic.errors import ConfigError
 from biomimic.motion.library import load_motion
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import foot_heights
@@ -149,17 +150,20 @@ def rollout(
     return Trace(dt=task.dt, start_frames=start_frames, muscle_names=task.body.muscle_names, **arrays), task
 
 
-def start_sweep(run_dir: Path, terrain: str, cfg: GaitEvalConfig, progress: bool = True) -> dict:
+def start_sweep(
+    run_dir: Path, terrain: str, cfg: GaitEvalConfig, heel_strikes: np.ndarray, progress: bool = True
+) -> dict:
     """Start robustness apart from gait robustness: `cfg.start_sweep` episodes of
     `cfg.sweep_seconds` from start frames spread evenly over the reference walk; how many
-    walk, and the gait phase (% of the reference cycle after its right heel strike) of those
-    that fall."""
+    walk, and the gait phase (% of the reference cycle after the right `heel_strikes` of the
+    reference, in its frames) of those that fall."""
+    if cfg.start_sweep < 1 or cfg.sweep_seconds <= 0:
+        raise ConfigError(f"start sweep needs starts >= 1 and seconds > 0, got {cfg.start_sweep}, {cfg.sweep_seconds}")
     fractions = np.arange(cfg.start_sweep) / cfg.start_sweep
-    trace, task = rollout(run_dir, terrain, cfg, progress, start_fractions=fractions, seconds=cfg.sweep_seconds)
+    trace, _ = rollout(run_dir, terrain, cfg, progress, start_fractions=fractions, seconds=cfg.sweep_seconds)
     starts = trace.start_frames
     walked = trace.alive[-1]
-    _, events = reference_events(task.body.info.name, task.body.model)
-    phases = cycle_phase_pct(starts[~walked], events["right"].heel_strikes)
+    phases = cycle_phase_pct(starts[~walked], heel_strikes)
     return {
         "starts": len(starts),
         "walked": int(walked.sum()),
@@ -186,10 +190,9 @@ def reference_events(body_name: str, model) -> tuple[Motion, dict[str, GaitEvent
     return walk, {side: detect_events(1000.0 * (heights[:, k] < 0.005), 0.01) for k, side in enumerate(SIDES)}
 
 
-def reference_cycles(body_name: str, model, opensim_signs: dict) -> dict[str, np.ndarray]:
-    """(C, 101) cycle curves of each gait joint of the body's bundled walk (degrees, OpenSim
-    signs), cycles cut at its own heel strikes."""
-    walk, events = reference_events(body_name, model)
+def reference_cycles(walk: Motion, events: dict[str, GaitEvents], model, opensim_signs: dict) -> dict[str, np.ndarray]:
+    """(C, 101) cycle curves of each gait joint of the reference walk and its events
+    (`reference_events`; degrees, OpenSim signs), cycles cut at its own heel strikes."""
     signals = _joint_signals(model, opensim_signs)
     out = {}
     for side, s in SIDES.items():

@@ -262,19 +262,20 @@ def _header(name: str, cfg) -> str:
 def evaluate(evaluations: dict[str, tuple[Path, str]], cfg, progress: bool = True) -> tuple[dict, dict, float]:
     """Roll each (run, terrain) out and analyse it: results by label, the reference cycles and
     the reference walking speed."""
-    from biomimic.analysis.gait_eval import analyse, reference_cycles, rollout, start_sweep
-    from biomimic.motion.library import load_motion
+    from biomimic.analysis.gait_eval import analyse, reference_cycles, reference_events, rollout, start_sweep
 
-    results, reference, task = {}, None, None
+    results, reference, walk = {}, None, None
     for label, (run_dir, terrain) in evaluations.items():
         trace, task = rollout(Path(run_dir), terrain, cfg, progress)
-        if reference is None:
-            reference = reference_cycles(task.body.info.name, task.body.model, task.body.info.opensim_signs)
+        if reference is None:  # the body's bundled walk, loaded once for every evaluation
+            body = task.body
+            walk, events = reference_events(body.info.name, body.model)
+            reference = reference_cycles(walk, events, body.model, body.info.opensim_signs)
         results[label] = analyse(trace, task, reference)
         if cfg.start_sweep:
-            results[label]["start_sweep"] = start_sweep(Path(run_dir), terrain, cfg, progress)
-    speed = float(load_motion("walk", task.body.info.name).metadata.get("speed_m_s", float("nan")))
-    return results, reference, speed
+            strikes = events["right"].heel_strikes
+            results[label]["start_sweep"] = start_sweep(Path(run_dir), terrain, cfg, strikes, progress)
+    return results, reference, float(walk.metadata.get("speed_m_s", float("nan")))
 
 
 def gait_report(

@@ -163,7 +163,6 @@ class ImitationTask:
         n = self.num_envs
         self.clip = torch.zeros(n, dtype=torch.long, device=self.device)
         self.start = torch.zeros(n, dtype=torch.long, device=self.device)
-        self.segment = torch.zeros(n, dtype=torch.long, device=self.device)  # the sampler's index
         self.t = torch.zeros(n, dtype=torch.long, device=self.device)
         self.prev_action = torch.zeros(n, self.act_dim, device=self.device)
         self.prev_rel = torch.zeros(n, len(self.body.mimic_site_ids), 3, device=self.device)
@@ -222,6 +221,7 @@ class ImitationTask:
         return torch.where(self.ref.cyclic_clips[clip], length, (length - 1 - int(self.future.max()) - 10).clamp_min(1))
 
     def _start_segment(self, clip: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
+        """The sampler's index of the clip part an episode started in."""
         span = self._start_span(clip)
         within = (start * self.segments // span).clamp(0, self.segments - 1)
         return clip * self.segments + within
@@ -243,7 +243,6 @@ class ImitationTask:
         self.sim.reset(ids, frame.qpos, frame.qvel, None)
         self.clip[ids] = clip
         self.start[ids] = start
-        self.segment[ids] = self._start_segment(clip, start)
         self.t[ids] = 0
         self.prev_action[ids] = 0.0
         self.episode_return[ids] = 0.0
@@ -381,7 +380,7 @@ class ImitationTask:
             "episode_success": truncated[done].clone(),
         }
         ids = torch.nonzero(done).flatten()
-        self.sampler.update(self.segment[ids], terminated[ids])
+        self.sampler.update(self._start_segment(self.clip[ids], self.start[ids]), terminated[ids])
         if len(ids):
             self._reset_envs(ids)
             s = self.sim.state()
