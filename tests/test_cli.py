@@ -1,3 +1,4 @@
+import json
 import subprocess
 import sys
 
@@ -44,3 +45,23 @@ def test_a_setting_with_no_meaning_is_a_clear_error(tmp_path):
     result = _run("train", "--task.sampling", "sometimes", "--runs-dir", str(tmp_path), "--no-progress")
     assert result.returncode == 2
     assert "sampling must be one of" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_train_gait_overrides_reach_the_run_config(tmp_path):
+    args = ["train-gait", "walk-level", "--total-steps", "4096", "--runs-dir", str(tmp_path), "--run-name", "t"]
+    assert (
+        main([*args, "--angle-weight", "0.5", "--effort-weight", "0.1", "--max-action-std", "0.05", "--no-progress"])
+        == 0
+    )
+    cfg = json.loads((tmp_path / "t" / "config.json").read_text())
+    assert cfg["task"]["gait"]["angle_weight"] == 0.5 and cfg["task"]["gait"]["effort_weight"] == 0.1
+    assert cfg["ppo"]["max_action_std"] == 0.05
+
+
+def test_train_gait_rejects_tracking_terms_for_the_thesis_recipe(tmp_path):
+    result = _run(
+        "train-gait", "walk-level", "--recipe", "thesis", "--angle-weight", "0.3", "--runs-dir", str(tmp_path)
+    )
+    assert result.returncode == 2
+    assert "angle_weight belong to the tracking recipe" in result.stderr and "Traceback" not in result.stderr
+    assert not any(tmp_path.iterdir())

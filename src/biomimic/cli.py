@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -52,6 +52,12 @@ class TrainGait:
     curriculum: tuple[float, ...] | None = None
     """Rough-terrain heights (m) trained in turn (default: the preset's, walk-rough 0.02 0.04
     0.06); one height, e.g. `--curriculum 0.06`, goes on training a rough policy at that height."""
+    effort_weight: float | None = None
+    """Override the preset's effort cost (`GaitOptions.effort_weight`; tracking recipe)."""
+    angle_weight: float | None = None
+    """Override the preset's gait-angle term weight (`GaitOptions.angle_weight`; tracking recipe)."""
+    max_action_std: float | None = None
+    """Override the preset's cap on the policy's exploration noise (0: none)."""
     runs_dir: str = "runs"
     run_name: str = ""
     progress: bool = True
@@ -61,6 +67,16 @@ class TrainGait:
         from biomimic.learn.train import train
 
         cfg = preset(self.preset, self.recipe, self.from_scratch)
+        gait = {
+            k: v
+            for k, v in (("effort_weight", self.effort_weight), ("angle_weight", self.angle_weight))
+            if v is not None
+        }
+        if gait and self.recipe != "tracking":
+            raise ConfigError(f"{', '.join(gait)} belong to the tracking recipe, not {self.recipe!r}")
+        cfg.task = replace(cfg.task, gait=replace(cfg.task.gait, **gait))
+        if self.max_action_std is not None:
+            cfg.ppo.max_action_std = self.max_action_std
         cfg.runs_dir, cfg.progress = self.runs_dir, self.progress
         cfg.run_name = self.run_name or f"{self.preset}-{self.recipe}"
         if self.init_from:

@@ -50,6 +50,17 @@ def test_network_is_stochastic_and_deterministic_mode_is_the_mean():
     assert (dist.stddev - np.exp(-0.5)).abs().max() < 1e-6
 
 
+def test_action_std_cap_bounds_the_noise_of_an_inherited_policy():
+    """A fine-tune that caps the noise samples with at most the cap, whatever log_std it loads."""
+    wide = ActorCritic(10, 3, width=32, blocks=2, init_log_std=-0.5)
+    capped = ActorCritic(10, 3, width=32, blocks=2, init_log_std=-1.0, max_std=0.1)
+    capped.load_state_dict(wide.state_dict())
+    dist = capped.distribution(torch.randn(5, 10))
+    torch.testing.assert_close(dist.stddev, torch.full((5, 3), 0.1))
+    torch.testing.assert_close(capped.std(), torch.full((3,), 0.1))
+    assert (wide.std() - np.exp(-0.5)).abs().max() < 1e-6
+
+
 def test_update_improves_a_bandit():
     """One-step task: reward is higher the closer the action is to +0.5; PPO should move there."""
     torch.manual_seed(0)

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 import pytest
 import torch
 
+from biomimic.errors import ConfigError
 from biomimic.tasks.gait import GaitTask, quat_error
 from biomimic.tasks.imitation import GaitOptions, ImitationConfig, make_task
 
@@ -85,3 +86,39 @@ def test_effort_costs_the_mean_squared_activation():
         gaps.append((r_plain - r_costly).mean().item())
         assert "effort" in info["terms"]
     assert gaps[1] > gaps[0] + 0.01
+
+
+def test_angle_term_scores_the_gait_joint_angles():
+    """Same starts, same excitations: with the angle term the reward is (1 - goal - angle weight)
+    x tracking + goal weight x goal + angle weight x exp(-k mean squared error of the eight gait
+    angles); tracking and goal per environment come from runs with goal weight 0 and 0.2."""
+    tasks = [
+        make_task(ImitationConfig(num_envs=8, nthread=1, gait=GaitOptions(recipe="tracking", **kw)))
+        for kw in ({"goal_weight": 0.0}, {}, {"angle_weight": 0.3, "angle_scale": 40.0})
+    ]
+    rewards, infos = [], []
+    for task in tasks:
+        task.reset()
+        _, reward, _, _, info = task.step(torch.zeros((8, task.act_dim)))
+        rewards.append(reward), infos.append(info)
+    tracking = rewards[0]
+    goal = (rewards[1] - 0.8 * tracking) / 0.2
+    angled = tasks[2]
+    ref = angled.ref.at(angled.start + angled.t, angled.clip)  # the frame the step was scored on
+    qadr = angled.thesis_qadr
+    err = (angled.sim.state().qpos[:, qadr] - ref.qpos[:, qadr]).square().mean(1)
+    assert err.min() > 0  # limp muscles: the angles have left the reference
+    angles = torch.exp(-40.0 * err)
+    torch.testing.assert_close(infos[2]["terms"]["angles"], angles.mean(), atol=1e-5, rtol=0)  # logs means
+    torch.testing.assert_close(rewards[2], 0.5 * tracking + 0.2 * goal + 0.3 * angles, atol=1e-5, rtol=0)
+    assert "angles" not in infos[1]["terms"]
+
+
+@pytest.mark.parametrize("goal, angle", [(0.8, 0.3), (-0.1, 0.0), (0.2, -0.5)])
+def test_gait_weights_out_of_range_are_config_errors(goal, angle):
+    with pytest.raises(ConfigError, match="angle_weight"):
+        make_task(
+            ImitationConfig(
+                num_envs=2, nthread=1, gait=GaitOptions(recipe="tracking", goal_weight=goal, angle_weight=angle)
+            )
+        )

@@ -43,15 +43,27 @@ class ResidualMLP(nn.Module):
 class ActorCritic(nn.Module):
     """Gaussian policy with a learned, state-independent log standard deviation, and a critic."""
 
-    def __init__(self, obs_dim: int, act_dim: int, width: int = 256, blocks: int = 2, init_log_std: float = -0.5):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        width: int = 256,
+        blocks: int = 2,
+        init_log_std: float = -0.5,
+        max_std: float = 0.0,
+    ):
         super().__init__()
         self.actor = ResidualMLP(obs_dim, act_dim, width, blocks, out_gain=0.01)
         self.critic = ResidualMLP(obs_dim, 1, width, blocks, out_gain=1.0)
         self.log_std = nn.Parameter(torch.full((act_dim,), init_log_std))
+        self.max_log_std = min(math.log(max_std), 1.0) if max_std > 0 else 1.0
+
+    def std(self) -> torch.Tensor:
+        return self.log_std.clamp(-5.0, self.max_log_std).exp()
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
         mean = self.actor(obs)
-        std = self.log_std.clamp(-5.0, 1.0).exp().expand_as(mean)
+        std = self.std().expand_as(mean)
         return torch.distributions.Normal(mean, std, validate_args=False)  # validation costs more than the MLP
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:

@@ -33,6 +33,10 @@ class PPOConfig:
     width: int = 256
     blocks: int = 2
     init_log_std: float = -1.0
+    max_action_std: float = 0.0
+    """Cap on the policy's action standard deviation (0: none). Muscle excitations live in [0, 1]:
+    a fine-tune can lower its predecessor's exploration noise, so that the policy may learn
+    movements (a flexed, loaded knee) that are only stable under fine control."""
     normalize_obs: bool = True
     symmetry_coef: float = 0.0
     """Weight of the mirror-symmetry loss |mu(s) - M_a mu(M_s s)|^2 on the policy mean (needs a
@@ -52,7 +56,7 @@ class Rollout:
 class PPO:
     def __init__(self, obs_dim: int, act_dim: int, cfg: PPOConfig):
         self.cfg = cfg
-        self.agent = ActorCritic(obs_dim, act_dim, cfg.width, cfg.blocks, cfg.init_log_std)
+        self.agent = ActorCritic(obs_dim, act_dim, cfg.width, cfg.blocks, cfg.init_log_std, cfg.max_action_std)
         self.normalizer = RunningNormalizer(obs_dim)
         self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.learning_rate, eps=1e-5)
         self.learning_rate = cfg.learning_rate
@@ -159,7 +163,7 @@ class PPO:
                         group["lr"] = self.learning_rate
         out = {k: v / max(1, updates) for k, v in stats.items()}
         out["learning_rate"] = self.learning_rate
-        out["action_std"] = self.agent.log_std.exp().mean().item()
+        out["action_std"] = self.agent.std().mean().item()
         return out
 
     def state_dict(self) -> dict:

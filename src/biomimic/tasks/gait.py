@@ -45,6 +45,11 @@ class GaitTask(ImitationTask):
     def __init__(self, cfg: ImitationConfig, **kwargs):
         if cfg.gait.recipe not in RECIPES:
             raise ConfigError(f"gait recipe must be one of {RECIPES}, got {cfg.gait.recipe!r}")
+        g = cfg.gait
+        if g.goal_weight < 0 or g.angle_weight < 0 or g.goal_weight + g.angle_weight > 1:
+            raise ConfigError(
+                f"gait goal_weight and angle_weight must be >= 0 with a sum <= 1, got {g.goal_weight}, {g.angle_weight}"
+            )
         self.recipe = cfg.gait.recipe
         self._prev_root_vel = None
         super().__init__(cfg, **kwargs)
@@ -57,6 +62,9 @@ class GaitTask(ImitationTask):
         joints = [model.joint(n) for n in THESIS_JOINTS]
         self.thesis_qadr = torch.as_tensor([int(j.qposadr[0]) for j in joints], device=self.device)
         self.thesis_vadr = torch.as_tensor([int(j.dofadr[0]) for j in joints], device=self.device)
+        self.thesis_range = torch.as_tensor(
+            model.jnt_range[[j.id for j in joints]], dtype=torch.float32, device=self.device
+        )
         self.knee_cols = torch.as_tensor([THESIS_JOINTS.index(f"knee_angle_{s}") for s in "rl"], device=self.device)
         names = [n for n, _ in self.body.info.mimic_sites]
         self.ankle = (names.index("mimic_ankle_r"), names.index("mimic_ankle_l"))
@@ -115,12 +123,16 @@ class GaitTask(ImitationTask):
         goal = self._velocity_goal(s, frame, ref)
         if self.recipe == "tracking":
             tracking, terms = super()._reward(s, frame, ref, errors)
-            w = self.cfg.gait.goal_weight
-            total = (1 - w) * tracking + w * goal
+            g = self.cfg.gait
+            total = (1 - g.goal_weight - g.angle_weight) * tracking + g.goal_weight * goal
             terms = {**terms, "goal": goal}
-            if self.cfg.gait.effort_weight > 0:  # a metrics column only for runs that use it
+            if g.angle_weight > 0:  # a metrics column only for runs that use it
+                angle_err = (s.qpos[:, self.thesis_qadr] - ref.qpos[:, self.thesis_qadr]).square().mean(1)
+                terms["angles"] = torch.exp(-g.angle_scale * angle_err)
+                total = total + g.angle_weight * terms["angles"]
+            if g.effort_weight > 0:
                 terms["effort"] = s.act.square().mean(dim=1)
-                total = total - self.cfg.gait.effort_weight * terms["effort"]
+                total = total - g.effort_weight * terms["effort"]
             return total, terms
         pos_err = s.qpos[:, self.thesis_qadr] - ref.qpos[:, self.thesis_qadr]
         vel_err = s.qvel[:, self.thesis_vadr] - ref.qvel[:, self.thesis_vadr]

@@ -42,6 +42,14 @@ class GaitOptions:
     effort_weight: float = 0.0
     """'tracking': subtract this times the mean squared muscle activation from the reward, a
     metabolic-cost proxy against co-contraction (0: none, as in MuscleMimic's tracking reward)."""
+    angle_weight: float = 0.0
+    """'tracking': weight of a gait-angle term exp(-angle_scale * mean squared error of hip
+    flexion, hip adduction, knee and ankle angles, both sides) against tracking (0: none). The
+    tracking reward's joint term averages over every joint and weighs 0.1 beside 0.6 for site
+    positions, so a few degrees at the ankle or hip cost it next to nothing; this term weights
+    the angles the gait study measures."""
+    angle_scale: float = 40.0
+    """'tracking': the `k` of the gait-angle term, rad^-2 (an 18 deg error in one knee: exp(-0.5))."""
     fall_height_fraction: float = 0.86
     """End an episode when the pelvis is below this fraction of the reference's mean pelvis height
     (the thesis' 0.8 m threshold on its model's ~0.93 m standing pelvis)."""
