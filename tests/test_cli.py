@@ -65,3 +65,12 @@ def test_train_gait_rejects_tracking_terms_for_the_thesis_recipe(tmp_path):
     assert result.returncode == 2
     assert "angle_weight belong to the tracking recipe" in result.stderr and "Traceback" not in result.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_gait_takes_a_shipped_policy_name_and_writes_outside_the_package(tmp_path, monkeypatch):
+    from biomimic.policies import shipped_policy
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["gait", "walk-level", "--terrain", "level", "--episodes", "1", "--seconds", "2"]) == 0
+    assert (tmp_path / "gait-walk-level" / "report.md").is_file()
+    assert not (shipped_policy("walk-level") / "gait").exists()

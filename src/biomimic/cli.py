@@ -145,17 +145,21 @@ class Gait:
     """Gait analysis of a run's policy over seeded long episodes on level and/or rough ground:
     events, joint-angle curves vs the reference, RMSE left/right, activations, work -> report.md."""
 
-    run: tyro.conf.Positional[Path]
+    run: tyro.conf.Positional[str]
+    """A run folder or a shipped policy's name."""
     terrain: Literal["level", "rough", "both"] = "both"
     config: Annotated[GaitEvalConfig, tyro.conf.arg(name="")] = field(default_factory=GaitEvalConfig)
     out: Path | None = None
-    """Report folder (default: RUN/gait)."""
+    """Report folder (default: RUN/gait; for a shipped policy gait-NAME, not inside the package)."""
 
     def execute(self) -> None:
         from biomimic.analysis.gait_report import gait_report
+        from biomimic.policies import resolve_policy
 
+        run = resolve_policy(self.run)
+        default_out = run / "gait" if run == Path(self.run) else Path(f"gait-{self.run}")
         terrains = ("level", "rough") if self.terrain == "both" else (self.terrain,)
-        path, results = gait_report(self.run, terrains, self.config, self.out or self.run / "gait")
+        path, results = gait_report(run, terrains, self.config, self.out or default_out)
         _print_gait(results, self.config.seconds)
         print(f"written: {path}")
 
