@@ -1,6 +1,8 @@
 import numpy as np
+import pytest
 import torch
 
+from biomimic.errors import ConfigError
 from biomimic.learn.networks import ActorCritic
 from biomimic.learn.normalizer import RunningNormalizer
 from biomimic.learn.ppo import PPO, PPOConfig, Rollout
@@ -59,6 +61,11 @@ def test_action_std_cap_bounds_the_noise_of_an_inherited_policy():
     torch.testing.assert_close(dist.stddev, torch.full((5, 3), 0.1))
     torch.testing.assert_close(capped.std(), torch.full((3,), 0.1))
     assert (wide.std() - np.exp(-0.5)).abs().max() < 1e-6
+
+
+def test_a_negative_action_std_cap_is_a_config_error():
+    with pytest.raises(ConfigError, match="max_action_std"):
+        PPO(10, 3, PPOConfig(max_action_std=-0.1))
 
 
 def test_update_improves_a_bandit():

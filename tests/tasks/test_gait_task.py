@@ -122,3 +122,9 @@ def test_gait_weights_out_of_range_are_config_errors(goal, angle):
                 num_envs=2, nthread=1, gait=GaitOptions(recipe="tracking", goal_weight=goal, angle_weight=angle)
             )
         )
+
+
+@pytest.mark.parametrize("options", [{"effort_weight": -0.1}, {"angle_scale": 0.0}, {"angle_scale": -40.0}])
+def test_a_negative_effort_or_angle_scale_is_a_config_error(options):
+    with pytest.raises(ConfigError, match="effort_weight must be >= 0 and angle_scale > 0"):
+        make_task(ImitationConfig(num_envs=2, nthread=1, gait=GaitOptions(recipe="tracking", **options)))

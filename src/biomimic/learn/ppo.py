@@ -7,6 +7,7 @@ from typing import Literal
 
 import torch
 
+from biomimic.errors import ConfigError
 from biomimic.learn.networks import ActorCritic
 from biomimic.learn.normalizer import RunningNormalizer
 
@@ -55,6 +56,8 @@ class Rollout:
 
 class PPO:
     def __init__(self, obs_dim: int, act_dim: int, cfg: PPOConfig):
+        if cfg.max_action_std < 0:
+            raise ConfigError(f"max_action_std must be >= 0 (0: no cap), got {cfg.max_action_std}")
         self.cfg = cfg
         self.agent = ActorCritic(obs_dim, act_dim, cfg.width, cfg.blocks, cfg.init_log_std, cfg.max_action_std)
         self.normalizer = RunningNormalizer(obs_dim)

@@ -50,6 +50,10 @@ class GaitTask(ImitationTask):
             raise ConfigError(
                 f"gait goal_weight and angle_weight must be >= 0 with a sum <= 1, got {g.goal_weight}, {g.angle_weight}"
             )
+        if g.effort_weight < 0 or g.angle_scale <= 0:
+            raise ConfigError(
+                f"gait effort_weight must be >= 0 and angle_scale > 0, got {g.effort_weight}, {g.angle_scale}"
+            )
         self.recipe = cfg.gait.recipe
         self._prev_root_vel = None
         super().__init__(cfg, **kwargs)
@@ -62,9 +66,6 @@ class GaitTask(ImitationTask):
         joints = [model.joint(n) for n in THESIS_JOINTS]
         self.thesis_qadr = torch.as_tensor([int(j.qposadr[0]) for j in joints], device=self.device)
         self.thesis_vadr = torch.as_tensor([int(j.dofadr[0]) for j in joints], device=self.device)
-        self.thesis_range = torch.as_tensor(
-            model.jnt_range[[j.id for j in joints]], dtype=torch.float32, device=self.device
-        )
         self.knee_cols = torch.as_tensor([THESIS_JOINTS.index(f"knee_angle_{s}") for s in "rl"], device=self.device)
         names = [n for n, _ in self.body.info.mimic_sites]
         self.ankle = (names.index("mimic_ankle_r"), names.index("mimic_ankle_l"))
@@ -115,6 +116,10 @@ class GaitTask(ImitationTask):
         sideways = v @ self.heading_left
         return torch.exp(-8.0 * (forward_err.square() + sideways.square()))
 
+    def _angle_error(self, s: SimState, ref: ReferenceFrame) -> torch.Tensor:
+        """(N, 8) error of the thesis' gait joint angles (both recipes score them)."""
+        return s.qpos[:, self.thesis_qadr] - ref.qpos[:, self.thesis_qadr]
+
     def _feet_crossed(self, frame: Frame) -> torch.Tensor:
         lateral = frame.rel_sites[:, list(self.ankle)] @ self.heading_left  # (N, 2: right, left)
         return lateral[:, 1] < lateral[:, 0]
@@ -127,14 +132,13 @@ class GaitTask(ImitationTask):
             total = (1 - g.goal_weight - g.angle_weight) * tracking + g.goal_weight * goal
             terms = {**terms, "goal": goal}
             if g.angle_weight > 0:  # a metrics column only for runs that use it
-                angle_err = (s.qpos[:, self.thesis_qadr] - ref.qpos[:, self.thesis_qadr]).square().mean(1)
-                terms["angles"] = torch.exp(-g.angle_scale * angle_err)
+                terms["angles"] = torch.exp(-g.angle_scale * self._angle_error(s, ref).square().mean(1))
                 total = total + g.angle_weight * terms["angles"]
             if g.effort_weight > 0:
                 terms["effort"] = s.act.square().mean(dim=1)
                 total = total - g.effort_weight * terms["effort"]
             return total, terms
-        pos_err = s.qpos[:, self.thesis_qadr] - ref.qpos[:, self.thesis_qadr]
+        pos_err = self._angle_error(s, ref)
         vel_err = s.qvel[:, self.thesis_vadr] - ref.qvel[:, self.thesis_vadr]
         pelvis_err = quat_error(s.qpos[:, 3:7], ref.qpos[:, 3:7])
         pelvis_vel_err = s.qvel[:, 3:6] - ref.qvel[:, 3:6]
