@@ -50,12 +50,16 @@ def test_a_setting_with_no_meaning_is_a_clear_error(tmp_path):
 def test_train_gait_overrides_reach_the_run_config(tmp_path):
     args = ["train-gait", "walk-level", "--total-steps", "4096", "--runs-dir", str(tmp_path), "--run-name", "t"]
     assert (
-        main([*args, "--angle-weight", "0.5", "--effort-weight", "0.1", "--max-action-std", "0.05", "--no-progress"])
+        main(
+            [*args, "--angle-weight", "0.5", "--effort-weight", "0.1", "--max-action-std", "0.05"]
+            + ["--angle-joint-weights", "1", "1", "4", "1", "--noise-correlation", "0.9", "--no-progress"]
+        )
         == 0
     )
     cfg = json.loads((tmp_path / "t" / "config.json").read_text())
     assert cfg["task"]["gait"]["angle_weight"] == 0.5 and cfg["task"]["gait"]["effort_weight"] == 0.1
-    assert cfg["ppo"]["max_action_std"] == 0.05
+    assert cfg["task"]["gait"]["angle_joint_weights"] == [1.0, 1.0, 4.0, 1.0]
+    assert cfg["ppo"]["max_action_std"] == 0.05 and cfg["ppo"]["noise_correlation"] == 0.9
 
 
 def test_train_gait_rejects_tracking_terms_for_the_thesis_recipe(tmp_path):

@@ -47,7 +47,7 @@ class TrainGait:
     """Run folder or shipped policy to fine-tune from (default: walk-level from the shipped
     'legs22-walk', walk-rough from the shipped 'walk-level')."""
     from_scratch: bool = False
-    """Train from random weights instead (walk-level: 12 M steps)."""
+    """Train from random weights instead (walk-level: 14 M steps)."""
     total_steps: int | None = None
     curriculum: tuple[float, ...] | None = None
     """Rough-terrain heights (m) trained in turn (default: the preset's, walk-rough 0.02 0.04
@@ -56,8 +56,13 @@ class TrainGait:
     """Override the preset's effort cost (`GaitOptions.effort_weight`; tracking recipe)."""
     angle_weight: float | None = None
     """Override the preset's gait-angle term weight (`GaitOptions.angle_weight`; tracking recipe)."""
+    angle_joint_weights: tuple[float, float, float, float] | None = None
+    """Override the preset's factors on hip flexion, hip adduction, knee and ankle errors in the
+    gait-angle term (`GaitOptions.angle_joint_weights`; tracking recipe)."""
     max_action_std: float | None = None
     """Override the preset's cap on the policy's exploration noise (0: none)."""
+    noise_correlation: float | None = None
+    """Override the preset's step-to-step correlation of the exploration noise (`PPOConfig.noise_correlation`)."""
     runs_dir: str = "runs"
     run_name: str = ""
     progress: bool = True
@@ -69,7 +74,11 @@ class TrainGait:
         cfg = preset(self.preset, self.recipe, self.from_scratch)
         gait = {
             k: v
-            for k, v in (("effort_weight", self.effort_weight), ("angle_weight", self.angle_weight))
+            for k, v in (
+                ("effort_weight", self.effort_weight),
+                ("angle_weight", self.angle_weight),
+                ("angle_joint_weights", self.angle_joint_weights),
+            )
             if v is not None
         }
         if gait and self.recipe != "tracking":
@@ -77,6 +86,8 @@ class TrainGait:
         cfg.task = replace(cfg.task, gait=replace(cfg.task.gait, **gait))
         if self.max_action_std is not None:
             cfg.ppo.max_action_std = self.max_action_std
+        if self.noise_correlation is not None:
+            cfg.ppo.noise_correlation = self.noise_correlation
         cfg.runs_dir, cfg.progress = self.runs_dir, self.progress
         cfg.run_name = self.run_name or f"{self.preset}-{self.recipe}"
         if self.init_from:

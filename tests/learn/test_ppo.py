@@ -68,6 +68,42 @@ def test_a_negative_action_std_cap_is_a_config_error():
         PPO(10, 3, PPOConfig(max_action_std=-0.1))
 
 
+def _noise_samples(rho: float, steps: int, envs: int = 400, end_at: int = -1) -> torch.Tensor:
+    """(steps, envs, 2) standardised exploration noise of `PPO.act` on a fixed observation."""
+    torch.manual_seed(0)
+    ppo = PPO(3, 2, PPOConfig(noise_correlation=rho, width=16, blocks=1, normalize_obs=False))
+    obs = torch.randn(envs, 3)
+    mean, std = ppo.agent.act_deterministic(obs), ppo.agent.std()
+    out = []
+    for t in range(steps):
+        _, action, logp, _ = ppo.act(obs)
+        torch.testing.assert_close(logp, ppo.agent.distribution(obs).log_prob(action).sum(-1))
+        out.append((action - mean) / std)
+        if t == end_at:
+            ppo.end_episodes(torch.ones(envs, dtype=torch.bool))
+    return torch.stack(out)
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.5, 0.9])
+def test_correlated_noise_has_the_policy_std_and_the_asked_correlation(rho):
+    eps = _noise_samples(rho, steps=60)
+    assert abs(eps.std().item() - 1.0) < 0.03  # each step is still N(mean, std)
+    lag1 = (eps[1:] * eps[:-1]).mean() / (eps[1:].std() * eps[:-1].std())
+    assert abs(lag1.item() - rho) < 0.03
+
+
+def test_an_ended_episode_starts_with_fresh_noise():
+    eps = _noise_samples(0.9, steps=2, end_at=0)
+    lag1 = (eps[1] * eps[0]).mean() / (eps[1].std() * eps[0].std())
+    assert abs(lag1.item()) < 0.1
+
+
+@pytest.mark.parametrize("rho", [-0.1, 1.0])
+def test_noise_correlation_outside_0_1_is_a_config_error(rho):
+    with pytest.raises(ConfigError, match="noise_correlation"):
+        PPO(10, 3, PPOConfig(noise_correlation=rho))
+
+
 def test_update_improves_a_bandit():
     """One-step task: reward is higher the closer the action is to +0.5; PPO should move there."""
     torch.manual_seed(0)

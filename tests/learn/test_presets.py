@@ -67,3 +67,11 @@ def test_walk_level_fine_tunes_a_plain_imitation_run_with_the_phase_as_new_input
         torch.testing.assert_close(widened, before.act_deterministic(obs))
         torch.testing.assert_close(trainer.ppo.value(torch.cat([obs, phase], dim=1)), before.value(obs))
     trainer.train()  # and it trains on
+
+
+@pytest.mark.parametrize("name", ["walk-level", "walk-rough"])
+def test_tracking_presets_weight_the_knee_and_correlate_the_noise_and_the_thesis_does_not(name):
+    tracking, thesis = preset(name), preset(name, recipe="thesis")
+    assert tracking.task.gait.angle_joint_weights[2] > 1 and tracking.ppo.noise_correlation > 0
+    assert tracking.ppo.max_action_std > 0 and preset(name, from_scratch=True).ppo.max_action_std == 0
+    assert thesis.task.gait.angle_weight == 0 and thesis.ppo.noise_correlation == 0

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from biomimic.errors import ConfigError
-from biomimic.tasks.gait import GaitTask, quat_error
+from biomimic.tasks.gait import THESIS_JOINTS, GaitTask, quat_error
 from biomimic.tasks.imitation import GaitOptions, ImitationConfig, make_task
 
 
@@ -112,6 +112,35 @@ def test_angle_term_scores_the_gait_joint_angles():
     torch.testing.assert_close(infos[2]["terms"]["angles"], angles.mean(), atol=1e-5, rtol=0)  # logs means
     torch.testing.assert_close(rewards[2], 0.5 * tracking + 0.2 * goal + 0.3 * angles, atol=1e-5, rtol=0)
     assert "angles" not in infos[1]["terms"]
+
+
+def test_angle_joint_weights_scale_each_joints_squared_error():
+    """A knee factor of 4 counts the knees' squared errors four times in the term's mean, the
+    other angles once; a zero factor leaves that joint out."""
+    rewards, errors = {}, {}
+    for factors in ((1.0, 1.0, 4.0, 1.0), (0.0, 0.0, 1.0, 0.0)):
+        gait = GaitOptions(recipe="tracking", angle_weight=0.3, angle_joint_weights=factors)
+        task = make_task(ImitationConfig(num_envs=4, nthread=1, gait=gait))
+        task.reset()
+        _, _, _, _, info = task.step(torch.zeros((4, task.act_dim)))
+        ref = task.ref.at(task.start + task.t, task.clip)
+        errors[factors] = (task.sim.state().qpos[:, task.thesis_qadr] - ref.qpos[:, task.thesis_qadr]).square()
+        rewards[factors] = info["terms"]["angles"]
+    sq = errors[(1.0, 1.0, 4.0, 1.0)]
+    knees = [THESIS_JOINTS.index(f"knee_angle_{s}") for s in "rl"]
+    factor = torch.ones(8)
+    factor[knees] = 4.0
+    expected = torch.exp(-40.0 * (sq * factor).mean(1)).mean()
+    torch.testing.assert_close(rewards[(1.0, 1.0, 4.0, 1.0)], expected, atol=1e-5, rtol=0)
+    knee_only = errors[(0.0, 0.0, 1.0, 0.0)][:, knees].sum(1) / 8
+    torch.testing.assert_close(rewards[(0.0, 0.0, 1.0, 0.0)], torch.exp(-40.0 * knee_only).mean(), atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("factors", [(1.0, 1.0, -1.0, 1.0), (1.0, 1.0, 4.0)])
+def test_angle_joint_weights_must_be_four_non_negative_factors(factors):
+    with pytest.raises(ConfigError, match="angle_joint_weights must be 4 factors >= 0"):
+        gait = GaitOptions(recipe="tracking", angle_weight=0.3, angle_joint_weights=factors)
+        make_task(ImitationConfig(num_envs=2, nthread=1, gait=gait))
 
 
 @pytest.mark.parametrize("goal, angle", [(0.8, 0.3), (-0.1, 0.0), (0.2, -0.5)])

@@ -38,6 +38,13 @@ class PPOConfig:
     """Cap on the policy's action standard deviation (0: none). Muscle excitations live in [0, 1]:
     a fine-tune can lower its predecessor's exploration noise, so that the policy may learn
     movements (a flexed, loaded knee) that are only stable under fine control."""
+    noise_correlation: float = 0.0
+    """Correlation of the exploration noise from one control step to the next, in [0, 1): the
+    noise follows eps_t = rho eps_(t-1) + sqrt(1 - rho^2) xi_t, so each step's action is still
+    drawn from N(mean, std) (the log-probabilities PPO uses are unchanged) but a push lasts about
+    1 / (1 - rho) steps. 0: white noise. Muscle activation filters white noise at 100 Hz to
+    little, so a policy whose gait needs a coordinated change over a tenth of a second (a stance
+    knee that yields at heel strike) hardly tries it."""
     normalize_obs: bool = True
     symmetry_coef: float = 0.0
     """Weight of the mirror-symmetry loss |mu(s) - M_a mu(M_s s)|^2 on the policy mean (needs a
@@ -58,12 +65,15 @@ class PPO:
     def __init__(self, obs_dim: int, act_dim: int, cfg: PPOConfig):
         if cfg.max_action_std < 0:
             raise ConfigError(f"max_action_std must be >= 0 (0: no cap), got {cfg.max_action_std}")
+        if not 0 <= cfg.noise_correlation < 1:
+            raise ConfigError(f"noise_correlation must be in [0, 1), got {cfg.noise_correlation}")
         self.cfg = cfg
         self.agent = ActorCritic(obs_dim, act_dim, cfg.width, cfg.blocks, cfg.init_log_std, cfg.max_action_std)
         self.normalizer = RunningNormalizer(obs_dim)
         self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.learning_rate, eps=1e-5)
         self.learning_rate = cfg.learning_rate
         self.mirrors = None  # (observation mirror, action mirror), set for the symmetry loss
+        self.noise = None  # (N, act_dim) standard-normal exploration noise, kept when correlated
 
     def set_mirrors(self, obs_mirror, act_mirror) -> None:
         self.mirrors = (obs_mirror, act_mirror)
@@ -83,8 +93,20 @@ class PPO:
     def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         nobs = self.normalize(obs)
         dist = self.agent.distribution(nobs)
-        action = dist.sample()
+        rho = self.cfg.noise_correlation
+        fresh = torch.randn_like(dist.mean)
+        if rho > 0 and self.noise is not None and self.noise.shape == fresh.shape:
+            fresh = rho * self.noise + (1 - rho**2) ** 0.5 * fresh
+        self.noise = fresh if rho > 0 else None
+        action = dist.mean + dist.stddev * fresh
         return nobs, action, dist.log_prob(action).sum(-1), self.agent.value(nobs)
+
+    @torch.inference_mode()
+    def end_episodes(self, done: torch.Tensor) -> None:
+        """Environments whose episode ended start the next one with fresh noise (correlated
+        noise would carry the last episode's push into the new start)."""
+        if self.noise is not None and done.any():
+            self.noise[done] = torch.randn_like(self.noise[done])
 
     @torch.inference_mode()
     def value(self, obs: torch.Tensor) -> torch.Tensor:

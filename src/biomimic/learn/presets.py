@@ -1,14 +1,15 @@
 """Training recipes a user runs with one command (`biomimic train-gait PRESET`).
 
 - `walk-level`: `legs22` on level ground, the gait task's `tracking` recipe (MuscleMimic tracking
-  reward plus a forward-velocity goal, a gait-angle term, an effort cost, fall termination,
-  gait-phase input) and PPO's mirror-symmetry loss, the reference pulled along with the body
-  (`follow_radius`), start phases sampled by failure (`start_segments`), fine-tuned for 12 M
+  reward plus a forward-velocity goal, a gait-angle term weighting the knee, an effort cost,
+  fall termination, gait-phase input), PPO's mirror-symmetry loss and step-correlated
+  exploration noise, the reference pulled along with the body
+  (`follow_radius`), start phases sampled by failure (`start_segments`), fine-tuned for 14 M
   steps from the shipped `legs22-walk` policy (the foundation's plain tracking run; the phase
   enters as new zero-weight inputs) with its exploration noise capped. `from_scratch` trains it
-  from random weights instead, for 12 M steps.
+  from random weights instead, for 14 M steps.
 - `walk-rough`: the same task on rough ground, curriculum 0.02 -> 0.04 -> 0.06 m, each episode
-  on one of 16 terrains with its own ground friction (0.6-1.2), fine-tuned for 10.5 M steps
+  on one of 16 terrains with its own ground friction (0.6-1.2), fine-tuned for 12.5 M steps
   from the shipped `walk-level` policy (or any walk-level run, `--init-from`), as the thesis
   transferred its level policy, but trained on the terrain instead of only tested on it.
 
@@ -38,30 +39,39 @@ START_SEGMENTS = 30
 # without it the fine-tuned policies co-contracted hard (tibialis anterior up to 0.96, iliopsoas 0.83
 # mean activation on level ground) and so had no room to activate more on rough ground.
 EFFORT = 0.25
-# The gait-angle term (`GaitOptions.angle_weight`) and, for fine-tunes, a cap on the exploration
-# noise (`PPOConfig.max_action_std`; the inherited policies sampled excitations with a standard
-# deviation of 0.31): together they took the shipped policies' hip and ankle curves onto the
-# reference's (docs/gait.md, "Results"). From random weights the noise stays uncapped: it is
-# how a fresh policy explores.
-ANGLES = 0.3
-FINE_TUNE_STD = 0.1
+# The gait-angle term (`GaitOptions.angle_weight`), its knee errors counted four times
+# (`angle_joint_weights`), and exploration noise correlated over about ten control steps
+# (`PPOConfig.noise_correlation`), capped for fine-tunes (`max_action_std`). With white noise the
+# policies kept the stance knee straight where the reference flexes it 18 deg: yielding at heel
+# strike is a change of several muscles over a tenth of a second that white noise, filtered by
+# muscle activation, hardly tries; with correlated noise both knees learned the loading-response
+# flexion (docs/gait.md, "Results"). From random weights the noise stays uncapped: it is how a
+# fresh policy explores.
+ANGLES = 0.5
+ANGLE_JOINT_WEIGHTS = (1.0, 1.0, 4.0, 1.0)
+NOISE_CORRELATION = 0.9
+FINE_TUNE_STD = 0.3
 
 
 def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> TrainConfig:
     tracking = recipe == "tracking"
-    gait = GaitOptions(
-        recipe=recipe, effort_weight=EFFORT if tracking else 0.0, angle_weight=ANGLES if tracking else 0.0
-    )
+    gait = GaitOptions(recipe=recipe)
+    if tracking:
+        gait = GaitOptions(
+            recipe=recipe, effort_weight=EFFORT, angle_weight=ANGLES, angle_joint_weights=ANGLE_JOINT_WEIGHTS
+        )
     # The tracking recipe adds the mirror-symmetry loss; the thesis had none (and its observation
     # layout has no mirror map yet).
     symmetry = 1.0 if tracking else 0.0
     scratch = from_scratch or recipe == "thesis"
     std_cap = 0.0 if scratch else FINE_TUNE_STD
+    # Correlated noise belongs to the tracking recipe's stages; the thesis' PPO had white noise.
+    noise = NOISE_CORRELATION if tracking else 0.0
     if name == "walk-level":
         task = ImitationConfig(
             body="legs22", motion="walk", gait=gait, follow_radius=FOLLOW, start_segments=START_SEGMENTS
         )
-        ppo = PPOConfig(total_steps=12_000_000, symmetry_coef=symmetry, max_action_std=std_cap)
+        ppo = PPOConfig(total_steps=14_000_000, symmetry_coef=symmetry, max_action_std=std_cap, noise_correlation=noise)
         return TrainConfig(task=task, ppo=ppo, init_from="" if scratch else "legs22-walk")
     if name == "walk-rough":
         # Sixteen terrains (seeds 0-15; the gait report walks on seeds from 100) and ground
@@ -76,7 +86,7 @@ def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> T
             ground_variants=16,
             friction_range=(0.6, 1.2),
         )
-        ppo = PPOConfig(total_steps=10_500_000, symmetry_coef=symmetry, max_action_std=std_cap)
+        ppo = PPOConfig(total_steps=12_500_000, symmetry_coef=symmetry, max_action_std=std_cap, noise_correlation=noise)
         start = "" if scratch else "walk-level"
         return TrainConfig(task=task, ppo=ppo, terrain_curriculum=(0.02, 0.04, 0.06), init_from=start)
     raise ConfigError(f"unknown preset {name!r}; presets: {', '.join(PRESETS)}")

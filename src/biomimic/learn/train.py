@@ -188,6 +188,7 @@ class Trainer:
             nobs, action, logp, value = self.ppo.act(obs)
             raw_obs.append(obs)
             obs, reward, terminated, truncated, info = self.task.step(action)
+            self.ppo.end_episodes(terminated | truncated)
             if truncated.any():  # the episode did not fail: bootstrap from the value it had left
                 reward = reward + self.cfg.ppo.gamma * truncated * self.ppo.value(info["final_obs"])
             for k, v in (

@@ -54,6 +54,11 @@ class GaitTask(ImitationTask):
             raise ConfigError(
                 f"gait effort_weight must be >= 0 and angle_scale > 0, got {g.effort_weight}, {g.angle_scale}"
             )
+        if len(g.angle_joint_weights) != 4 or min(g.angle_joint_weights) < 0:
+            raise ConfigError(
+                f"gait angle_joint_weights must be 4 factors >= 0 (hip flexion, hip adduction, knee, ankle), "
+                f"got {tuple(g.angle_joint_weights)}"
+            )
         self.recipe = cfg.gait.recipe
         self._prev_root_vel = None
         super().__init__(cfg, **kwargs)
@@ -67,6 +72,8 @@ class GaitTask(ImitationTask):
         self.thesis_qadr = torch.as_tensor([int(j.qposadr[0]) for j in joints], device=self.device)
         self.thesis_vadr = torch.as_tensor([int(j.dofadr[0]) for j in joints], device=self.device)
         self.knee_cols = torch.as_tensor([THESIS_JOINTS.index(f"knee_angle_{s}") for s in "rl"], device=self.device)
+        # THESIS_JOINTS lists the four joints of the right side, then of the left.
+        self.angle_factors = torch.tensor(self.cfg.gait.angle_joint_weights, device=self.device).repeat(2)
         names = [n for n, _ in self.body.info.mimic_sites]
         self.ankle = (names.index("mimic_ankle_r"), names.index("mimic_ankle_l"))
         # Velocities and sites are compared in the heading frame, where forward is +x, left +y.
@@ -132,7 +139,8 @@ class GaitTask(ImitationTask):
             total = (1 - g.goal_weight - g.angle_weight) * tracking + g.goal_weight * goal
             terms = {**terms, "goal": goal}
             if g.angle_weight > 0:  # a metrics column only for runs that use it
-                terms["angles"] = torch.exp(-g.angle_scale * self._angle_error(s, ref).square().mean(1))
+                weighted = self._angle_error(s, ref).square() * self.angle_factors
+                terms["angles"] = torch.exp(-g.angle_scale * weighted.mean(1))
                 total = total + g.angle_weight * terms["angles"]
             if g.effort_weight > 0:
                 terms["effort"] = s.act.square().mean(dim=1)

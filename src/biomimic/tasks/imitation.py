@@ -50,6 +50,11 @@ class GaitOptions:
     the angles the gait study measures."""
     angle_scale: float = 40.0
     """'tracking': the `k` of the gait-angle term, rad^-2 (an 18 deg error in one knee: exp(-0.5))."""
+    angle_joint_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    """'tracking': factors on the squared errors of hip flexion, hip adduction, knee and ankle (both
+    sides) in the gait-angle term's mean; (1, 1, 1, 1) weighs them alike. A larger knee factor
+    makes a stance knee held straight, where the reference flexes it, cost more than the other
+    angles' few degrees."""
     fall_height_fraction: float = 0.86
     """End an episode when the pelvis is below this fraction of the reference's mean pelvis height
     (the thesis' 0.8 m threshold on its model's ~0.93 m standing pelvis)."""
