@@ -65,6 +65,10 @@ def test_corrupt_checkpoint_is_named(tmp_path):
         resume(tmp_path / "nothing")
 
 
+def _newest_step_file(run) -> int:
+    return max((int(p.stem.removeprefix("step_")) for p in (run / "checkpoints").glob("step_*.pt")), default=0)
+
+
 def test_killed_run_resumes_from_last_checkpoint(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     cmd = [
@@ -95,7 +99,9 @@ def test_killed_run_resumes_from_last_checkpoint(tmp_path):
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     run = tmp_path / "k"
     deadline = time.time() + 120
-    while time.time() < deadline and not (run / "checkpoints" / "step_0000000192.pt").exists():
+    # A checkpoint writes its step file, then latest.pt: once a step file past 192 exists, step
+    # 192's save has finished both (waiting for step 192's own file raced the latest.pt write).
+    while time.time() < deadline and _newest_step_file(run) <= 192:
         time.sleep(0.2)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
