@@ -36,8 +36,9 @@ class PPOConfig:
     init_log_std: float = -1.0
     max_action_std: float = 0.0
     """Cap on the policy's action standard deviation (0: none). Muscle excitations live in [0, 1]:
-    a fine-tune can lower its predecessor's exploration noise, so that the policy may learn
-    movements (a flexed, loaded knee) that are only stable under fine control."""
+    a fine-tune can bound the exploration noise it inherits (the gait policies' had grown to
+    0.31), so that it refines the movements that need fine control rather than ones that
+    survive their own noise."""
     noise_correlation: float = 0.0
     """Correlation of the exploration noise from one control step to the next, in [0, 1): the
     noise follows eps_t = rho eps_(t-1) + sqrt(1 - rho^2) xi_t, so each step's action is still
