@@ -55,11 +55,8 @@ FINE_TUNE_STD = 0.3
 
 def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> TrainConfig:
     tracking = recipe == "tracking"
-    gait = GaitOptions(recipe=recipe)
-    if tracking:
-        gait = GaitOptions(
-            recipe=recipe, effort_weight=EFFORT, angle_weight=ANGLES, angle_joint_weights=ANGLE_JOINT_WEIGHTS
-        )
+    terms = dict(effort_weight=EFFORT, angle_weight=ANGLES, angle_joint_weights=ANGLE_JOINT_WEIGHTS)
+    gait = GaitOptions(recipe=recipe, **(terms if tracking else {}))
     # The tracking recipe adds the mirror-symmetry loss; the thesis had none (and its observation
     # layout has no mirror map yet).
     symmetry = 1.0 if tracking else 0.0

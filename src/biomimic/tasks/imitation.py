@@ -44,12 +44,14 @@ class GaitOptions:
     metabolic-cost proxy against co-contraction (0: none, as in MuscleMimic's tracking reward)."""
     angle_weight: float = 0.0
     """'tracking': weight of a gait-angle term exp(-angle_scale * mean squared error of hip
-    flexion, hip adduction, knee and ankle angles, both sides) against tracking (0: none). The
+    flexion, hip adduction, knee and ankle angles, both sides, each times its
+    `angle_joint_weights` factor) against tracking (0: none). The
     tracking reward's joint term averages over every joint and weighs 0.1 beside 0.6 for site
     positions, so a few degrees at the ankle or hip cost it next to nothing; this term weights
     the angles the gait study measures."""
     angle_scale: float = 40.0
-    """'tracking': the `k` of the gait-angle term, rad^-2 (an 18 deg error in one knee: exp(-0.5))."""
+    """'tracking': the `k` of the gait-angle term, rad^-2 (an 18 deg error in one knee: exp(-0.5)
+    with equal factors, exp(-2) with the presets' knee factor 4)."""
     angle_joint_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     """'tracking': factors on the squared errors of hip flexion, hip adduction, knee and ankle (both
     sides) in the gait-angle term's mean; (1, 1, 1, 1) weighs them alike. A larger knee factor
