@@ -72,7 +72,7 @@ def test_train_gait_rejects_tracking_terms_for_the_thesis_recipe(tmp_path):
 
 
 def test_gait_takes_a_shipped_policy_name_and_writes_outside_the_package(tmp_path, monkeypatch):
-    from biomimic.policies import shipped_policy
+    from biomimic.runs import shipped_policy
 
     monkeypatch.chdir(tmp_path)
     assert main(["gait", "walk-level", "--terrain", "level", "--episodes", "1", "--seconds", "2"]) == 0

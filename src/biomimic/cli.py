@@ -27,12 +27,18 @@ class Train:
     resume: Path | None = None
     """Continue a killed or finished run from its last checkpoint (its own config is used)."""
     total_steps: int | None = None
-    """With --resume: a new total step count to train up to."""
+    """The total step count to train up to: the same as --ppo.total-steps for a new run; with
+    --resume, a new total for the resumed run."""
 
     def execute(self) -> None:
         from biomimic.learn.train import resume, train
 
-        run_dir = resume(self.resume, self.total_steps) if self.resume else train(self.config)
+        if self.resume:
+            run_dir = resume(self.resume, self.total_steps)
+        else:
+            if self.total_steps is not None:
+                self.config.ppo.total_steps = self.total_steps
+            run_dir = train(self.config)
         print(f"run folder: {run_dir}")
 
 
@@ -103,9 +109,11 @@ class TrainGait:
 
 @dataclass
 class Eval:
-    """Evaluate a run's policy deterministically; print and write eval.json in the run folder."""
+    """Evaluate a run's policy deterministically; print and write eval.json in the run folder
+    (for a shipped policy: eval-NAME.json in the working folder)."""
 
-    run: tyro.conf.Positional[Path]
+    run: tyro.conf.Positional[str]
+    """A run folder or a shipped policy's name."""
     num_envs: int = 16
     episode_steps: int = 500
     """Control steps per evaluation episode (100 per second)."""
@@ -115,9 +123,13 @@ class Eval:
 
     def execute(self) -> None:
         from biomimic.analysis.evaluate import evaluate, write_eval
+        from biomimic.runs import check_writable, default_output, resolve_run
 
-        result = evaluate(self.run, self.num_envs, self.episode_steps, self.seed, self.checkpoint)
-        path = write_eval(result, self.out or self.run / "eval.json")
+        run = resolve_run(self.run)
+        out = default_output(run, self.out, "eval.json")
+        check_writable(out)
+        result = evaluate(run, self.num_envs, self.episode_steps, self.seed, self.checkpoint)
+        path = write_eval(result, out)
         print(json.dumps(result, indent=2))
         print(f"written: {path}")
 
@@ -126,7 +138,8 @@ class Eval:
 class Render:
     """Write an MP4 of a run's policy with its reference motion as a ghost beside it."""
 
-    run: tyro.conf.Positional[Path]
+    run: tyro.conf.Positional[str]
+    """A run folder or a shipped policy's name (its video: policy-NAME.mp4 in the working folder)."""
     out: Path | None = None
     seconds: float = 6.0
     width: int = 640
@@ -137,10 +150,14 @@ class Render:
 
     def execute(self) -> None:
         from biomimic.analysis.render import render
+        from biomimic.runs import check_writable, default_output, resolve_run
 
+        run = resolve_run(self.run)
+        out = default_output(run, self.out, "policy.mp4")
+        check_writable(out)
         path = render(
-            self.run,
-            self.out or self.run / "policy.mp4",
+            run,
+            out,
             self.seconds,
             self.width,
             self.height,
@@ -165,9 +182,9 @@ class Gait:
 
     def execute(self) -> None:
         from biomimic.analysis.gait_report import gait_report
-        from biomimic.policies import resolve_policy
+        from biomimic.runs import resolve_run
 
-        run = resolve_policy(self.run)
+        run = resolve_run(self.run)
         default_out = run / "gait" if run == Path(self.run) else Path(f"gait-{self.run}")
         terrains = ("level", "rough") if self.terrain == "both" else (self.terrain,)
         path, results = gait_report(run, terrains, self.config, self.out or default_out)
@@ -197,10 +214,10 @@ class GaitStudy:
 
     def execute(self) -> None:
         from biomimic.analysis.gait_report import study_report
-        from biomimic.policies import resolve_policy
+        from biomimic.runs import resolve_run
 
         named = {"walk-level": self.walk_level, "walk-rough": self.walk_rough, "thesis": self.thesis}
-        runs = {name: resolve_policy(value) for name, value in named.items() if value}
+        runs = {name: resolve_run(value) for name, value in named.items() if value}
         path, results = study_report(runs, self.config, self.out)
         _print_gait(results, self.config.seconds)
         print(f"written: {path}")
@@ -223,9 +240,9 @@ class Demo:
         from biomimic.analysis.gait_eval import GaitEvalConfig
         from biomimic.analysis.gait_report import study_report
         from biomimic.analysis.render import render
-        from biomimic.policies import resolve_policy
+        from biomimic.runs import resolve_run
 
-        runs = {"walk-level": resolve_policy(self.level_policy), "walk-rough": resolve_policy(self.rough_policy)}
+        runs = {"walk-level": resolve_run(self.level_policy), "walk-rough": resolve_run(self.rough_policy)}
         cfg = GaitEvalConfig(episodes=self.episodes, seconds=self.seconds)
         path, results = study_report(runs, cfg, self.out)
         videos = [
@@ -240,27 +257,34 @@ class ExportPolicy:
     """Copy a run's config and latest policy (no optimizer state) into a small folder that every
     run command reads, e.g. to ship it with the package."""
 
-    run: tyro.conf.Positional[Path]
+    run: tyro.conf.Positional[str]
+    """A run folder or a shipped policy's name."""
     out: tyro.conf.Positional[Path]
     note: str = ""
 
     def execute(self) -> None:
-        from biomimic.policies import export_policy
+        from biomimic.runs import export_policy, resolve_run
 
-        print(f"written: {export_policy(self.run, self.out, self.note)}")
+        print(f"written: {export_policy(resolve_run(self.run), self.out, self.note)}")
 
 
 @dataclass
 class Plot:
     """Plot a run's learning curves (episode length, reward, tracking errors) to PNG."""
 
-    run: tyro.conf.Positional[Path]
+    run: tyro.conf.Positional[str]
+    """A run folder or a shipped policy's name."""
     out: Path | None = None
+    """Default: learning_curves.png in the run folder (learning_curves-NAME.png for a shipped policy)."""
 
     def execute(self) -> None:
         from biomimic.analysis.plots import plot_learning_curves
+        from biomimic.runs import check_writable, default_output, resolve_run
 
-        print(f"written: {plot_learning_curves(self.run, self.out)}")
+        run = resolve_run(self.run)
+        out = default_output(run, self.out, "learning_curves.png")
+        check_writable(out)
+        print(f"written: {plot_learning_curves(run, out)}")
 
 
 @dataclass
@@ -361,17 +385,20 @@ class MotionInfo:
 class BuildWalk:
     """Rebuild the bundled level-walking reference for a body from the measured gait cycle."""
 
+    out: tyro.conf.Positional[Path]
+    """Where to write the Motion (.npz). To replace a bundled walk, name its file in the package
+    (src/biomimic/motion/data/<body>_walk.npz)."""
     body: str = "legs22"
-    out: Path | None = None
     duration: float = 6.0
     speed: float = 1.25
 
     def execute(self) -> None:
         from biomimic.motion.gait_reference import build_walk
-        from biomimic.motion.library import bundled_motion_path
+        from biomimic.runs import check_writable
 
+        check_writable(self.out)
         motion = build_walk(self.body, duration=self.duration, speed=self.speed)
-        path = motion.save(self.out or bundled_motion_path(self.body))
+        path = motion.save(self.out)
         print(json.dumps({k: v for k, v in motion.metadata.items() if k != "source"}, indent=2))
         print(f"written: {path}")
 
@@ -461,6 +488,10 @@ def main(argv: list[str] | None = None) -> int:
         command.execute()
     except BioMimicError as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # a full disk, a read-only folder, a missing file: the OS names it
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"error: {where}{err.strerror or err} (free space, permissions or the path are the fix)", file=sys.stderr)
         return 2
     return 0
 

@@ -8,13 +8,13 @@ import numpy as np
 from biomimic.analysis.gait_eval import GaitEvalConfig
 from biomimic.analysis.gait_report import gait_report
 from biomimic.cli import main
-from biomimic.policies import shipped_policies, shipped_policy
+from biomimic.runs import shipped_policies, shipped_policy
 
 
 def test_shipped_policies_are_run_folders_and_the_presets_start_from_them():
     from biomimic.learn.presets import PRESETS, preset
     from biomimic.learn.train import load_run_config
-    from biomimic.policies import resolve_policy
+    from biomimic.runs import resolve_run as resolve_policy
 
     assert {"legs22-walk", "walk-level", "walk-rough"} <= set(shipped_policies())
     for name in shipped_policies():
@@ -92,9 +92,8 @@ def test_demo_writes_a_video_and_a_report(tmp_path, capsys):
 
 
 def test_export_policy_writes_a_small_run_folder(tmp_path):
-    from biomimic.learn.checkpoint import load_checkpoint
     from biomimic.learn.train import TrainConfig, load_run_config, train
-    from biomimic.policies import export_policy
+    from biomimic.runs import export_policy, load_checkpoint
     from biomimic.tasks.imitation import ImitationConfig
 
     cfg = TrainConfig(task=ImitationConfig(num_envs=4, nthread=1), runs_dir=str(tmp_path), run_name="r", progress=False)

@@ -1,11 +1,13 @@
 """The pipeline learns: a short CPU run tracks the walk clearly better than the untrained policy."""
 
 import pytest
+import torch
 
 from biomimic.analysis.evaluate import evaluate
-from biomimic.learn.checkpoint import atomic_torch_save, load_checkpoint
+from biomimic.atomic import atomic_open
 from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig, Trainer
+from biomimic.runs import load_checkpoint
 from biomimic.tasks import ImitationConfig
 
 
@@ -19,7 +21,8 @@ def test_short_run_beats_the_untrained_policy(tmp_path):
         progress=False,
     )
     trainer = Trainer(cfg, tmp_path / "learn")
-    atomic_torch_save(trainer.checkpoint_state(), trainer.run_dir / "checkpoints" / "untrained.pt")
+    with atomic_open(trainer.run_dir / "checkpoints" / "untrained.pt", "wb") as f:
+        torch.save(trainer.checkpoint_state(), f)
     trainer.train()
     assert load_checkpoint(trainer.run_dir)["global_step"] >= 1_500_000
     before = evaluate(trainer.run_dir, num_envs=32, episode_steps=300, checkpoint="untrained.pt", progress=False)

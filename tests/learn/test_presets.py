@@ -5,6 +5,7 @@ import pytest
 from biomimic.errors import CheckpointError
 from biomimic.learn.presets import preset
 from biomimic.learn.train import Trainer, resume, train
+from biomimic.runs import load_checkpoint
 
 
 def _small(cfg, tmp_path, name, steps):
@@ -21,7 +22,6 @@ def test_walk_rough_climbs_its_curriculum_from_a_level_run(tmp_path):
     trainer = Trainer(cfg, tmp_path / "rough")
     assert trainer.terrain_height == 0.02
     start = {k: v.clone() for k, v in trainer.ppo.agent.state_dict().items()}
-    from biomimic.learn.checkpoint import load_checkpoint
 
     saved = load_checkpoint(level)["ppo"]["agent"]
     assert saved.keys() == start.keys()
@@ -30,7 +30,7 @@ def test_walk_rough_climbs_its_curriculum_from_a_level_run(tmp_path):
     assert trainer.terrain_height == 0.06  # the last stage
     assert trainer.task.body.model.hfield_size[0, 2] == pytest.approx(0.06)
     assert any((v != trainer.ppo.agent.state_dict()[k]).any() for k, v in start.items())  # it trained on
-    resumed = Trainer(cfg, tmp_path / "rough", resume=True)
+    resumed = Trainer(cfg, tmp_path / "rough", resume_from=load_checkpoint(tmp_path / "rough"))
     assert resumed.terrain_height == 0.06  # the stage follows the step counter on resume
     resume(tmp_path / "rough", total_steps=4 * 8 * 16)
 
@@ -48,7 +48,6 @@ def test_walk_level_fine_tunes_a_plain_imitation_run_with_the_phase_as_new_input
     without it starts the gait run acting exactly as before, whatever the phase says."""
     import torch
 
-    from biomimic.learn.checkpoint import load_checkpoint
     from biomimic.learn.ppo import PPO
     from biomimic.learn.train import TrainConfig
     from biomimic.tasks.imitation import ImitationConfig

@@ -11,9 +11,9 @@ import pytest
 import torch
 
 from biomimic.errors import CheckpointError
-from biomimic.learn.checkpoint import load_checkpoint
 from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig, load_run_config, resume, train
+from biomimic.runs import load_checkpoint
 from biomimic.tasks import ImitationConfig
 
 
@@ -59,6 +59,9 @@ def test_resume_continues_with_everything_restored(tmp_path):
 def test_corrupt_checkpoint_is_named(tmp_path):
     run = train(_tiny(tmp_path, "c", total=128))
     (run / "checkpoints" / "latest.pt").write_bytes(b"\x00garbage")
+    assert load_checkpoint(run)["global_step"] == 128  # the step file is still whole
+    for path in (run / "checkpoints").glob("*.pt"):
+        path.write_bytes(b"\x00garbage")
     with pytest.raises(CheckpointError, match="unreadable checkpoint"):
         resume(run)
     with pytest.raises(CheckpointError, match="not a run folder"):

@@ -5,6 +5,7 @@ import torch
 
 from biomimic.motion.dataset import DatasetConfig, retarget_dataset
 from biomimic.motion.synthetic import write_clips
+from biomimic.runs import load_checkpoint
 from biomimic.tasks.imitation import ImitationConfig, ImitationTask
 from biomimic.tasks.sampling import ClipSampler
 
@@ -47,7 +48,7 @@ def test_imitation_task_trains_on_a_motion_library(tmp_path):
     run = train(tc)
     rows = (run / "metrics.csv").read_text().splitlines()
     assert len(rows) == 3 and (run / "checkpoints" / "latest.pt").is_file()
-    trainer = Trainer(tc, run, resume=True)
+    trainer = Trainer(tc, run, resume_from=load_checkpoint(run))
     assert trainer.task.ref.num_clips == 4
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import matplotlib
@@ -10,11 +9,15 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from biomimic import runs  # noqa: E402
+from biomimic.errors import CheckpointError  # noqa: E402
+
 
 def read_metrics(run_dir: Path) -> dict[str, list[float]]:
-    with (Path(run_dir) / "metrics.csv").open() as f:
-        rows = list(csv.DictReader(f))
-    return {key: [float(r[key]) for r in rows] for key in rows[0]} if rows else {}
+    rows = [r for r in runs.read_metrics(run_dir) if None not in r.values()]  # not a torn last row
+    if not rows:
+        raise CheckpointError(f"{run_dir}: {runs.METRICS} has no complete row yet")
+    return {key: [float(r[key]) for r in rows] for key in rows[0]}
 
 
 def plot_learning_curves(run_dir: Path, out: Path | None = None) -> Path:

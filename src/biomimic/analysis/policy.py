@@ -8,9 +8,9 @@ from pathlib import Path
 
 import torch
 
-from biomimic.learn.checkpoint import load_checkpoint
 from biomimic.learn.ppo import PPO
 from biomimic.learn.train import TrainConfig, load_run_config
+from biomimic.runs import load_checkpoint
 from biomimic.tasks.imitation import ImitationTask, make_task
 
 

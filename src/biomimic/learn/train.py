@@ -1,23 +1,18 @@
-"""The training run: a folder with the resolved config, TensorBoard logs, metrics and checkpoints.
+"""The training run: a PPO loop over a task, writing a run folder (`biomimic.runs` has its
+layout, lock and checkpoints).
 
-Layout of `runs/<name>/`:
-    config.json        the full resolved TrainConfig
-    metrics.csv        one row per PPO iteration (also in TensorBoard under tb/)
-    tb/                TensorBoard event files
-    checkpoints/       step_<n>.pt (last few) and latest.pt, written atomically
-`--resume` reloads config and latest checkpoint (networks, optimizer, observation normalizer,
-step counter, random state) and continues; metrics logged after that checkpoint are dropped so
-the curves have no duplicated steps. Environments restart from fresh reference-state resets.
+`--resume` reloads the config and the newest complete checkpoint (networks, optimizer,
+observation normalizer, step counter, random state) and continues; metrics logged after that
+checkpoint are dropped so the curves have no duplicated steps, and a run killed before its
+first checkpoint starts over from step 0. Environments restart from fresh reference-state resets.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import json
 import os
+import sys
 import time
-import typing
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -25,9 +20,11 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from biomimic.errors import CheckpointError
-from biomimic.learn.checkpoint import load_checkpoint, restore_rng_state, rng_state, save_checkpoint, widen_inputs
+from biomimic import runs
+from biomimic.errors import CheckpointError, ConfigError
+from biomimic.faults import crash_point
 from biomimic.learn.ppo import PPO, PPOConfig, Rollout
+from biomimic.learn.widen import widen_inputs
 from biomimic.tasks.imitation import ImitationConfig, ImitationTask, make_task
 
 
@@ -52,61 +49,23 @@ class TrainConfig:
     task's own terrain throughout."""
 
 
-def config_from_dict(cls, data: dict):
-    """Rebuild a (nested) dataclass config from its `asdict` form, e.g. a run's config.json."""
-    hints = typing.get_type_hints(cls)
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in data:
-            continue
-        value, hint = data[f.name], hints[f.name]
-        if dataclasses.is_dataclass(hint):
-            value = config_from_dict(hint, value)
-        elif typing.get_origin(hint) is tuple:
-            value = tuple(value)
-        kwargs[f.name] = value
-    return cls(**kwargs)
-
-
 def load_run_config(run_dir: Path) -> TrainConfig:
-    path = Path(run_dir) / "config.json"
-    if not path.is_file():
-        raise CheckpointError(f"{run_dir}: not a run folder (no config.json)")
-    return config_from_dict(TrainConfig, json.loads(path.read_text()))
-
-
-def _write_config(run_dir: Path, cfg: TrainConfig) -> None:
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
-
-
-def _trim_metrics(path: Path, max_step: int) -> None:
-    """Keep the rows up to the checkpoint being resumed (a kill can also leave a torn last row),
-    rewriting the file atomically."""
-    if not path.is_file():
-        return
-    with path.open() as f:
-        reader = csv.DictReader(f)
-        fields = reader.fieldnames or []
-        rows = [r for r in reader if None not in r.values() and r.get("step", "").isdigit()]
-    kept = [r for r in rows if int(r["step"]) <= max_step]
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(kept)
-    os.replace(tmp, path)
+    return runs.read_config(run_dir, TrainConfig)
 
 
 class Trainer:
-    def __init__(self, cfg: TrainConfig, run_dir: Path, resume: bool = False):
+    """The PPO loop over one task. `resume_from`: a checkpoint of this run to go on from;
+    without one the run starts at step 0 (and writes its config)."""
+
+    def __init__(self, cfg: TrainConfig, run_dir: Path, resume_from: dict | None = None):
+        check_train_config(cfg)
         torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)
         self.cfg = cfg
         self.run_dir = run_dir
         self.global_step = 0
         self.iteration = 0
-        if resume:
-            state = load_checkpoint(run_dir)
+        state = resume_from
+        if state is not None:
             self.global_step = state["global_step"]
         self.terrain_height = self._curriculum_height()
         self.task: ImitationTask = make_task(self._task_config())
@@ -115,26 +74,24 @@ class Trainer:
             from biomimic.tasks.symmetry import task_mirrors
 
             self.ppo.set_mirrors(*task_mirrors(self.task))  # terrains change, the layout does not
-        if cfg.init_from and not resume:
+        if cfg.init_from and state is None:
             self.ppo.load_state_dict(self._initial_policy(cfg.init_from))
-        if resume:
+        if state is not None:
             self.ppo.load_state_dict(state["ppo"])
             self.global_step, self.iteration = state["global_step"], state["iteration"]
-            restore_rng_state(state["rng"])
-            _trim_metrics(run_dir / "metrics.csv", self.global_step)
+            runs.restore_rng_state(state["rng"])
         else:
-            _write_config(run_dir, cfg)
+            runs.write_config(run_dir, cfg)
+        runs.trim_metrics(run_dir, self.global_step)  # rows past the checkpoint would repeat
         from torch.utils.tensorboard import SummaryWriter
 
-        self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=self.global_step if resume else None)
+        self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=self.global_step)
 
     def _initial_policy(self, run: str) -> dict:
         """The PPO state to fine-tune from: the run's own, or widened when this task appends
         inputs (e.g. the gait phase) to the observation that run was trained on."""
-        from biomimic.policies import resolve_policy
-
-        run = resolve_policy(run)
-        start = load_checkpoint(run)
+        run = runs.resolve_run(run)
+        start = runs.load_checkpoint(run)
         obs_dim, act_dim = self.task.obs_dim, self.task.act_dim
         if start["act_dim"] != act_dim or start["obs_dim"] not in (obs_dim, self.task.extends_obs_of):
             raise CheckpointError(
@@ -172,13 +129,13 @@ class Trainer:
             "ppo": self.ppo.state_dict(),
             "global_step": self.global_step,
             "iteration": self.iteration,
-            "rng": rng_state(),
+            "rng": runs.rng_state(),
             "obs_dim": self.task.obs_dim,
             "act_dim": self.task.act_dim,
         }
 
     def checkpoint(self) -> Path:
-        return save_checkpoint(self.run_dir, self.checkpoint_state(), self.global_step)
+        return runs.save_checkpoint(self.run_dir, self.checkpoint_state(), self.global_step)
 
     def _collect(self, obs: torch.Tensor, stats: dict) -> tuple[Rollout, torch.Tensor, torch.Tensor]:
         T = self.cfg.ppo.rollout_steps
@@ -227,6 +184,7 @@ class Trainer:
         }
         self.ppo.set_progress(self.global_step / self.cfg.ppo.total_steps)
         rollout, obs, last_value = self._collect(obs, stats)
+        crash_point("collected")
         t1 = time.perf_counter()
         losses = self.ppo.update(rollout, last_value)
         return obs, stats, losses, rollout, (t1 - t0, time.perf_counter() - t0)
@@ -235,7 +193,6 @@ class Trainer:
         cfg = self.cfg
         steps_per_iter = cfg.ppo.rollout_steps * self.task.num_envs
         obs = self.task.reset()
-        metrics_path = self.run_dir / "metrics.csv"
         bar = tqdm(
             total=cfg.ppo.total_steps,
             initial=self.global_step,
@@ -250,13 +207,14 @@ class Trainer:
             self.global_step += steps_per_iter
             self.iteration += 1
             row = self._metrics(stats, losses, rollout, steps_per_iter, collect_s, total_s)
-            self._log(row, metrics_path)
+            self._log(row)
             bar.update(steps_per_iter)
             bar.set_postfix(
                 sps=f"{row['sps']:.0f}", ret=f"{row['episode_return']:.1f}", len=f"{row['episode_length']:.0f}"
             )
             if self.iteration % cfg.checkpoint_every == 0 or self.global_step >= cfg.ppo.total_steps:
                 self.checkpoint()
+                crash_point("checkpointed")
         bar.close()
         self.writer.close()
         return self.run_dir
@@ -282,31 +240,73 @@ class Trainer:
         row.update(losses)
         return row
 
-    def _log(self, row: dict, path: Path) -> None:
+    def _log(self, row: dict) -> None:
         for key, value in row.items():
             if key not in ("step", "iteration"):
                 self.writer.add_scalar(key, value, self.global_step)
-        new = not path.is_file()
-        with path.open("a", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(row.keys()))
-            if new:
-                writer.writeheader()
-            writer.writerow(row)
+        runs.append_metrics(self.run_dir, row)
+        crash_point("metrics_row")
+
+
+def check_train_config(cfg: TrainConfig) -> None:
+    """Settings that cannot train, named before anything is built."""
+    positive = {
+        "--task.num-envs": cfg.task.num_envs,
+        "--ppo.total-steps": cfg.ppo.total_steps,
+        "--ppo.rollout-steps": cfg.ppo.rollout_steps,
+        "--ppo.epochs": cfg.ppo.epochs,
+        "--ppo.minibatches": cfg.ppo.minibatches,
+        "--checkpoint-every": cfg.checkpoint_every,
+        "--task.max-episode-steps": cfg.task.max_episode_steps,
+    }
+    for flag, value in positive.items():
+        if value < 1:
+            raise ConfigError(f"{flag} must be at least 1, got {value}")
+    if cfg.ppo.minibatches > cfg.ppo.rollout_steps * cfg.task.num_envs:
+        raise ConfigError(
+            f"--ppo.minibatches {cfg.ppo.minibatches} is more than the {cfg.ppo.rollout_steps * cfg.task.num_envs} "
+            "steps of a rollout (--ppo.rollout-steps x --task.num-envs)"
+        )
+    if cfg.torch_threads < 0 or cfg.task.nthread < 0:
+        raise ConfigError("--torch-threads and --task.nthread must be >= 0 (0: all cores)")
 
 
 def default_run_name(cfg: TrainConfig) -> str:
     return f"{cfg.task.body}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
 
+def _say(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
 def train(cfg: TrainConfig) -> Path:
+    """A new run. A folder that holds a complete checkpoint is refused (resume it instead); one
+    killed before its first checkpoint is started over."""
+    check_train_config(cfg)
+    if cfg.init_from:  # a bad starting policy fails before a folder is made or a task built
+        runs.load_checkpoint(runs.resolve_run(cfg.init_from))
     run_dir = Path(cfg.runs_dir) / (cfg.run_name or default_run_name(cfg))
-    if (run_dir / "checkpoints").exists():
-        raise CheckpointError(f"{run_dir} already holds a run; use --resume {run_dir} or another --run-name")
-    return Trainer(cfg, run_dir).train()
+    crash_point("start")
+    with runs.RunLock(run_dir):
+        crash_point("locked")
+        if runs.has_checkpoint(run_dir):
+            raise CheckpointError(f"{run_dir} already holds a run; use --resume {run_dir} or another --run-name")
+        _say(f"run folder: {run_dir}; building the {cfg.task.body} task with {cfg.task.num_envs} environments ...")
+        return Trainer(cfg, run_dir).train()
 
 
 def resume(run_dir: Path, total_steps: int | None = None) -> Path:
+    """Go on from the newest complete checkpoint (from step 0 when the run was killed before
+    its first one)."""
+    run_dir = Path(run_dir)
     cfg = load_run_config(run_dir)
     if total_steps is not None:
         cfg.ppo.total_steps = total_steps
-    return Trainer(cfg, Path(run_dir), resume=True).train()
+    crash_point("start")
+    with runs.RunLock(run_dir):
+        crash_point("locked")
+        state = runs.newest_checkpoint(run_dir)
+        step = state["global_step"] if state is not None else 0
+        where = f"step {step:,}" if state is not None else "step 0 (no complete checkpoint yet)"
+        _say(f"resuming {run_dir} from {where}; building the {cfg.task.body} task ...")
+        return Trainer(cfg, run_dir, resume_from=state).train()

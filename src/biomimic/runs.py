@@ -1,0 +1,339 @@
+"""The run folder, in one place: layout, config, metrics, lock, checkpoints, and the shipped
+policies that stand in for run folders.
+
+    runs/<name>/
+        config.json     the resolved training config
+        metrics.csv     one row per PPO iteration, steps strictly increasing
+        tb/             TensorBoard event files
+        checkpoints/    step_<n>.pt (the last few) and latest.pt
+        .lock           held by the one process that writes the run
+
+Every file is written atomically (`atomic.atomic_open`), so a run killed at any moment keeps its
+last complete checkpoint, and the next writer removes the temporary files a kill left. A
+checkpoint is read with `torch.load(weights_only=True)`: tensors, numbers, strings and
+containers only, so a crafted `latest.pt` cannot run code.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import fcntl
+import json
+import os
+import random
+import shutil
+import typing
+from importlib.resources import files
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from biomimic.atomic import atomic_open, remove_temp_files, write_atomic
+from biomimic.errors import CheckpointError
+
+LATEST = "latest.pt"
+CONFIG = "config.json"
+METRICS = "metrics.csv"
+LOCK = ".lock"
+
+# Checkpoints written before numpy's random state was stored as a tensor hold it as a numpy
+# array; these rebuild exactly that (a uint32 array) and nothing callable.
+_LEGACY_NUMPY = [np.ndarray, np.dtype, np.dtypes.UInt32DType]
+try:
+    from numpy._core.multiarray import _reconstruct
+
+    _LEGACY_NUMPY.append(_reconstruct)
+except ImportError:  # numpy < 2
+    from numpy.core.multiarray import _reconstruct
+
+    _LEGACY_NUMPY.append(_reconstruct)
+
+
+# --- checkpoints ----------------------------------------------------------------------------
+def rng_state() -> dict:
+    """Every random generator's state as tensors and numbers (loadable with weights_only)."""
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    numpy_state = {"kind": kind, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos)}
+    numpy_state |= {"has_gauss": int(has_gauss), "cached_gaussian": float(gauss)}
+    return {"torch": torch.get_rng_state(), "numpy": numpy_state, "python": random.getstate()}
+
+
+def restore_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    numpy_state = state["numpy"]
+    if isinstance(numpy_state, dict):
+        n = numpy_state
+        n = (n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached_gaussian"])
+        numpy_state = n
+    np.random.set_state(numpy_state)
+    version, internal, gauss = state["python"]
+    random.setstate((version, tuple(internal), gauss))
+
+
+def safe_load(path: Path) -> dict:
+    """A checkpoint's content, refusing anything but data (no code can run on load)."""
+    try:
+        with torch.serialization.safe_globals(_LEGACY_NUMPY):
+            state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if "Unsupported global" in str(exc) or "weights_only" in str(exc).lower() or "allowlisted" in str(exc):
+            reason = "it holds objects other than tensors and numbers, which BioMimic never writes; refused"
+        raise CheckpointError(f"{path}: unreadable checkpoint ({reason})") from exc
+    if not isinstance(state, dict) or "ppo" not in state or "global_step" not in state:
+        raise CheckpointError(f"{path}: unreadable checkpoint (not a BioMimic checkpoint: no 'ppo' or 'global_step')")
+    return state
+
+
+def _step_files(run_dir: Path) -> list[Path]:
+    return sorted((Path(run_dir) / "checkpoints").glob("step_*.pt"), reverse=True)
+
+
+def save_checkpoint(run_dir: Path, state: dict, step: int, keep: int = 3) -> Path:
+    """Write `checkpoints/step_<step>.pt`, then `latest.pt` with the same content."""
+    ckpt_dir = Path(run_dir) / "checkpoints"
+    path = ckpt_dir / f"step_{step:010d}.pt"
+    with atomic_open(path, "wb", crash_label="checkpoint") as f:
+        torch.save(state, f)
+    with atomic_open(ckpt_dir / LATEST, "wb", crash_label="latest") as f:
+        torch.save(state, f)
+    for old in _step_files(run_dir)[keep:]:
+        old.unlink()
+    return path
+
+
+def load_checkpoint(run_dir: Path, name: str | None = None) -> dict:
+    """The checkpoint `name`, or by default the newest complete one (a kill between a step
+    file and `latest.pt`, or a damaged `latest.pt`, still leaves the step file)."""
+    ckpt_dir = Path(run_dir) / "checkpoints"
+    if name is not None and name != LATEST:
+        path = ckpt_dir / name
+        if not path.is_file():
+            raise CheckpointError(f"{run_dir}: no checkpoint {name!r} (has this run written one yet?)")
+        return safe_load(path)
+    state = newest_checkpoint(run_dir)
+    if state is None:
+        raise CheckpointError(f"{run_dir}: no checkpoint {LATEST!r} (has this run written one yet?)")
+    return state
+
+
+def newest_checkpoint(run_dir: Path) -> dict | None:
+    """The complete checkpoint with the most steps; None when the run has none yet."""
+    candidates = [p for p in [*_step_files(run_dir), Path(run_dir) / "checkpoints" / LATEST] if p.is_file()]
+    best, errors = None, []
+    for path in candidates:
+        try:
+            state = safe_load(path)
+        except CheckpointError as exc:
+            errors.append(str(exc))
+            continue
+        if best is None or state["global_step"] > best["global_step"]:
+            best = state
+    if best is None and errors:
+        raise CheckpointError(errors[0] if len(errors) == 1 else f"{errors[0]} (and {len(errors) - 1} more)")
+    return best
+
+
+def has_checkpoint(run_dir: Path) -> bool:
+    try:
+        return newest_checkpoint(run_dir) is not None
+    except CheckpointError:
+        return True  # files are there, only damaged: not a folder to start a new run in
+
+
+# --- config -----------------------------------------------------------------------------------
+def config_from_dict(cls, data: dict):
+    """Rebuild a (nested) dataclass config from its `asdict` form, e.g. a run's config.json."""
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in data:
+            continue
+        value, hint = data[f.name], hints[f.name]
+        if dataclasses.is_dataclass(hint):
+            if not isinstance(value, dict):
+                raise TypeError(f"{f.name!r} must be a table of settings, got {value!r}")
+            value = config_from_dict(hint, value)
+        elif typing.get_origin(hint) is tuple:
+            value = tuple(value)
+        kwargs[f.name] = value
+    return cls(**kwargs)
+
+
+def read_config(run_dir: Path, cls):
+    path = Path(run_dir) / CONFIG
+    if not path.is_file():
+        raise CheckpointError(f"{run_dir}: not a run folder (no {CONFIG})")
+    try:
+        return config_from_dict(cls, json.loads(path.read_text()))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path}: not valid JSON ({exc}); restore it or start another run") from exc
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise CheckpointError(f"{path}: settings do not fit this BioMimic's config ({exc})") from exc
+
+
+def write_config(run_dir: Path, cfg) -> None:
+    with atomic_open(Path(run_dir) / CONFIG, crash_label="config") as f:
+        f.write(json.dumps(dataclasses.asdict(cfg), indent=2))
+
+
+# --- metrics ----------------------------------------------------------------------------------
+def metrics_path(run_dir: Path) -> Path:
+    return Path(run_dir) / METRICS
+
+
+def append_metrics(run_dir: Path, row: dict) -> None:
+    path = metrics_path(run_dir)
+    new = not path.is_file()
+    with path.open("a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(row.keys()))
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
+
+
+def trim_metrics(run_dir: Path, max_step: int) -> None:
+    """Keep the rows up to the checkpoint a run goes on from (a kill can also leave a torn last
+    row, or rows of iterations after the last checkpoint), rewriting the file atomically."""
+    path = metrics_path(run_dir)
+    if not path.is_file():
+        return
+    if max_step <= 0:
+        path.unlink()
+        return
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        fields = reader.fieldnames or []
+        rows = [r for r in reader if None not in r.values() and r.get("step", "").isdigit()]
+    kept = [r for r in rows if int(r["step"]) <= max_step]
+    with atomic_open(path, crash_label="metrics_trim") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(kept)
+
+
+def read_metrics(run_dir: Path) -> list[dict]:
+    path = metrics_path(run_dir)
+    if not path.is_file():
+        raise CheckpointError(f"{run_dir}: no {METRICS} (is this a run folder, and has it finished an iteration?)")
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# --- the writer's lock ---------------------------------------------------------------------
+class RunLock:
+    """Exclusive right to write a run folder, for as long as the `with` block (or the process)
+    lives: a second `train` under the same name, or `--resume` on a run still training, is
+    refused instead of interleaving metrics and overwriting checkpoints. The OS releases it
+    when the holder dies, so a killed run never leaves a stale lock."""
+
+    def __init__(self, run_dir: Path):
+        self.run_dir = Path(run_dir)
+        self._file = None
+
+    def __enter__(self) -> RunLock:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        f = (self.run_dir / LOCK).open("a+")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "unknown"
+            f.close()
+            raise CheckpointError(
+                f"{self.run_dir} is being written by another process (pid {holder}); wait for it to end, "
+                "or train under another --run-name"
+            ) from None
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        self._file = f
+        for folder in (self.run_dir, self.run_dir / "checkpoints"):
+            remove_temp_files(folder)  # left by a writer that was killed
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._file is not None:
+            fcntl.flock(self._file, fcntl.LOCK_UN)
+            self._file.close()
+            self._file = None
+
+
+def check_writable(path: Path) -> None:
+    """Fail now, before the work, when an output cannot be written where it is to go."""
+    folder = Path(path).parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not os.access(folder, os.W_OK):
+        raise CheckpointError(f"{folder}: cannot write here (read-only); choose another place with --out")
+
+
+# --- shipped policies ------------------------------------------------------------------------
+def _shipped_root() -> Path:
+    return Path(str(files("biomimic.policies")))
+
+
+def shipped_policies() -> list[str]:
+    return sorted(p.name for p in _shipped_root().iterdir() if (p / CONFIG).is_file())
+
+
+def shipped_policy(name: str) -> Path:
+    path = _shipped_root() / name
+    if not (path / CONFIG).is_file():
+        raise CheckpointError(f"no shipped policy {name!r}; shipped: {', '.join(shipped_policies()) or 'none'}")
+    return path
+
+
+def is_shipped(path: Path) -> bool:
+    return Path(path).resolve().parent == _shipped_root().resolve()
+
+
+def resolve_run(name_or_run: str | os.PathLike) -> Path:
+    """A run folder as given, or else the shipped policy of that name."""
+    path = Path(name_or_run)
+    if (path / CONFIG).is_file():
+        return path
+    if path.exists() or len(path.parts) > 1:
+        raise CheckpointError(f"{name_or_run}: not a run folder (no {CONFIG})")
+    try:
+        return shipped_policy(str(name_or_run))
+    except CheckpointError:
+        raise CheckpointError(
+            f"{name_or_run}: neither a run folder nor a shipped policy (shipped: {', '.join(shipped_policies())})"
+        ) from None
+
+
+def default_output(run: Path, given: Path | None, name: str) -> Path:
+    """Where a command writes its output for `run`: as given, in the run folder, or for a
+    shipped policy in the working folder (`<stem>-<policy><suffix>`), never into the package."""
+    if given is not None:
+        return given
+    if is_shipped(run):
+        return Path(f"{Path(name).stem}-{run.name}{Path(name).suffix}")
+    return Path(run) / name
+
+
+def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
+    """Copy a run's config and latest policy (actor, critic, normalizer; no optimizer) to `out`."""
+    state = load_checkpoint(run_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    config = json.loads((Path(run_dir) / CONFIG).read_text())
+    config["runs_dir"] = "runs"  # not the exporting machine's folder
+    if len(Path(config.get("init_from", "")).parts) > 1:
+        config["init_from"] = Path(config["init_from"]).name  # the run's name, not where it lay
+    write_atomic(out / CONFIG, json.dumps(config, indent=2))
+    slim = {
+        "ppo": {k: state["ppo"][k] for k in ("agent", "normalizer", "learning_rate")},
+        **{k: state[k] for k in ("global_step", "iteration", "obs_dim", "act_dim")},
+        "rng": state["rng"],
+    }
+    with atomic_open(out / "checkpoints" / LATEST, "wb") as f:
+        torch.save(slim, f)
+    info = {"exported_from": Path(run_dir).name, "global_step": state["global_step"], "note": note}
+    write_atomic(out / "policy.json", json.dumps(info, indent=2))
+    if metrics_path(run_dir).is_file():
+        shutil.copy(metrics_path(run_dir), out / METRICS)
+    return out

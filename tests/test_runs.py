@@ -1,0 +1,171 @@
+"""The run folder: crafted checkpoints run no code, one writer at a time, and a run killed at any
+of its write points resumes with no duplicated metrics and no temporary files left."""
+
+import csv
+import errno
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from biomimic import runs
+from biomimic.cli import main
+from biomimic.errors import CheckpointError
+from biomimic.learn.ppo import PPOConfig
+from biomimic.learn.train import TrainConfig, resume, train
+from biomimic.tasks import ImitationConfig
+
+
+class _Payload:
+    """Unpickling this runs a shell command: what a crafted checkpoint would carry."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (os.system, (f"touch {self.marker}",))
+
+
+def _crafted_run(tmp_path):
+    run = tmp_path / "crafted"
+    shutil.copytree(runs.shipped_policy("legs22-walk"), run)
+    marker = tmp_path / "code-ran"
+    torch.save({"ppo": _Payload(marker), "global_step": 1}, run / "checkpoints" / "latest.pt")
+    return run, marker
+
+
+ENTRY_POINTS = {
+    "eval": lambda run, tmp: ["eval", str(run), "--num-envs", "2", "--episode-steps", "5"],
+    "render": lambda run, tmp: ["render", str(run), "--seconds", "0.1", "--out", str(tmp / "v.mp4")],
+    "resume": lambda run, tmp: ["train", "--resume", str(run)],
+    "init-from": lambda run, tmp: ["train", "--init-from", str(run), "--runs-dir", str(tmp), "--task.num-envs", "2"],
+    "export-policy": lambda run, tmp: ["export-policy", str(run), str(tmp / "exported")],
+    "gait": lambda run, tmp: ["gait", str(run), "--terrain", "level", "--episodes", "1", "--seconds", "0.1"],
+    "demo": lambda run, tmp: ["demo", "--level-policy", str(run), "--out", str(tmp / "demo"), "--episodes", "1"],
+}
+
+
+@pytest.mark.parametrize("entry", ENTRY_POINTS)
+def test_a_crafted_checkpoint_runs_no_code(entry, tmp_path, capsys):
+    run, marker = _crafted_run(tmp_path)
+    assert main(ENTRY_POINTS[entry](run, tmp_path)) == 2
+    assert not marker.exists()
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and "refused" in errors[0], errors
+
+
+def test_checkpoints_of_earlier_versions_still_load():
+    for name in runs.shipped_policies():  # written with numpy's random state as an array
+        state = runs.load_checkpoint(runs.shipped_policy(name))
+        runs.restore_rng_state(state["rng"])
+        assert state["global_step"] > 0
+
+
+def test_random_state_round_trips_through_a_checkpoint(tmp_path):
+    import random
+
+    import numpy as np
+
+    path = tmp_path / "s.pt"
+    torch.save({"ppo": {}, "global_step": 0, "rng": runs.rng_state()}, path)
+    expected = (torch.rand(3), np.random.rand(3), random.random())
+    runs.restore_rng_state(runs.safe_load(path)["rng"])
+    got = (torch.rand(3), np.random.rand(3), random.random())
+    assert torch.equal(expected[0], got[0]) and (expected[1] == got[1]).all() and expected[2] == got[2]
+
+
+def _tiny(tmp_path, name="r", total=512):
+    return TrainConfig(
+        task=ImitationConfig(num_envs=4, nthread=2),
+        runs_dir=str(tmp_path),
+        run_name=name,
+        ppo=PPOConfig(total_steps=total, rollout_steps=16, width=32, blocks=1),
+        checkpoint_every=2,
+        progress=False,
+    )
+
+
+def test_a_second_writer_is_refused(tmp_path):
+    cfg = _tiny(tmp_path, total=128)
+    run = tmp_path / "r"
+    with runs.RunLock(run):  # another process training this run
+        with pytest.raises(CheckpointError, match="being written by another process"):
+            train(cfg)
+    train(cfg)
+    with runs.RunLock(run):
+        with pytest.raises(CheckpointError, match="being written by another process"):
+            resume(run, total_steps=256)
+    assert runs.load_checkpoint(run)["global_step"] == 128
+
+
+def test_a_full_disk_keeps_the_last_checkpoint_and_leaves_no_temp_file(tmp_path, monkeypatch):
+    run = train(_tiny(tmp_path, total=128))
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(torch, "save", full)
+    with pytest.raises(OSError):
+        resume(run, total_steps=256)
+    monkeypatch.undo()
+    assert runs.load_checkpoint(run)["global_step"] == 128
+    assert not list(run.rglob("*.tmp"))
+    resume(run, total_steps=256)
+    assert _steps(run) == [64 * k for k in range(1, 5)]
+
+
+def _steps(run):
+    with (run / "metrics.csv").open() as f:
+        return [int(r["step"]) for r in csv.DictReader(f)]
+
+
+_CLI = [
+    "train", "--run-name", "k", "--task.num-envs", "4", "--task.nthread", "2", "--ppo.total-steps", "512",
+    "--ppo.rollout-steps", "16", "--ppo.width", "32", "--ppo.blocks", "1", "--checkpoint-every", "2", "--no-progress",
+]  # fmt: skip
+
+# Where a kill can land: (crash point of the first `train`, crash point of a `--resume` after it).
+KILL_POINTS = [
+    ("start", None),
+    ("locked", None),
+    ("config_tmp", None),  # config.json half-written
+    ("config_written", None),
+    ("collected", None),  # in the first iteration, nothing logged
+    ("metrics_row", None),  # a row logged, no checkpoint yet: a rerun must not repeat it
+    ("checkpoint_tmp", None),  # the first checkpoint half-written
+    ("checkpoint_written", None),  # the step file complete, latest.pt not yet
+    ("latest_tmp:2", None),
+    ("latest_written:2", None),  # before old step files are pruned
+    ("metrics_row:3", None),  # rows past the last checkpoint
+    ("checkpointed:2", "metrics_trim_tmp"),  # the resume killed while it trims the metrics
+    ("checkpointed:2", "collected:2"),  # the resume killed in its second iteration
+]
+
+
+def _run_cli(tmp_path, args, crash):
+    env = dict(os.environ, BIOMIMIC_CRASH_AT=crash)
+    cmd = [sys.executable, "-m", "biomimic.cli", *args]
+    return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("first,then", KILL_POINTS, ids=[f"{a}+{b}" if b else a for a, b in KILL_POINTS])
+def test_a_run_killed_at_any_write_point_resumes_cleanly(tmp_path, first, then):
+    run = tmp_path / "k"
+    killed = _run_cli(tmp_path, [*_CLI, "--runs-dir", str(tmp_path)], first)
+    assert killed.returncode == -9, killed.stderr[-2000:]
+    if then:
+        killed = _run_cli(tmp_path, ["train", "--resume", str(run)], then)
+        assert killed.returncode == -9, killed.stderr[-2000:]
+    # The user's next command: resume a run that has its config, else start it again.
+    if (run / "config.json").is_file():
+        resume(run)
+    else:
+        train(_tiny(tmp_path, "k"))
+    assert runs.load_checkpoint(run)["global_step"] == 512
+    assert _steps(run) == [64 * k for k in range(1, 9)]  # none repeated, none missing
+    assert not list(run.rglob("*.tmp"))
+    with runs.RunLock(run):  # nobody holds the run any more
+        pass
