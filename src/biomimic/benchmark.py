@@ -19,7 +19,8 @@ from biomimic.bodies import load_body
 from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig, Trainer
 from biomimic.motion.library import BUNDLED
-from biomimic.tasks.imitation import ImitationConfig, make_task
+from biomimic.tasks.imitation import ImitationConfig
+from biomimic.tasks.registry import make_task
 
 
 @dataclass

@@ -376,7 +376,11 @@ class MotionInfo:
             "cyclic": motion.cyclic,
         }
         if body.free_root:
-            summary["contact_quality"] = contact_quality(body.model, motion.qpos, body.info.forward_axis).as_dict()
+            quality = contact_quality(body.model, motion.qpos, body.info.forward_axis, stance=motion.stance)
+            summary["contact_quality"] = quality.as_dict()
+            summary["stance_from"] = (
+                "the motion's own stance labels" if motion.stance is not None else "foot height (no stance labels)"
+            )
         summary["metadata"] = motion.metadata
         print(json.dumps(summary, indent=2))
 

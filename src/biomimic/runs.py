@@ -23,6 +23,7 @@ import json
 import os
 import random
 import shutil
+import tempfile
 import typing
 from importlib.resources import files
 from pathlib import Path
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from biomimic.atomic import atomic_open, remove_temp_files, write_atomic
+from biomimic.atomic import TEMP_SUFFIX, atomic_open, remove_temp_files, write_atomic
 from biomimic.errors import CheckpointError
 
 LATEST = "latest.pt"
@@ -232,8 +233,10 @@ class RunLock:
     def __init__(self, run_dir: Path):
         self.run_dir = Path(run_dir)
         self._file = None
+        self._created = False
 
     def __enter__(self) -> RunLock:
+        self._created = not self.run_dir.exists()
         self.run_dir.mkdir(parents=True, exist_ok=True)
         f = (self.run_dir / LOCK).open("a+")
         try:
@@ -260,15 +263,23 @@ class RunLock:
             fcntl.flock(self._file, fcntl.LOCK_UN)
             self._file.close()
             self._file = None
+        if self._created and [p.name for p in self.run_dir.iterdir()] == [LOCK]:
+            shutil.rmtree(self.run_dir)  # a run that failed before writing anything leaves no folder
 
 
 def check_writable(path: Path) -> None:
-    """Fail now, before the work, when an output cannot be written where it is to go."""
+    """Fail now, before the work, when an output cannot be written where it is to go (a test
+    write, not permission bits: root passes those on a read-only filesystem)."""
     folder = Path(path).parent
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
-    if not os.access(folder, os.W_OK):
-        raise CheckpointError(f"{folder}: cannot write here (read-only); choose another place with --out")
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".biomimic-write-test", suffix=TEMP_SUFFIX)
+    except OSError as exc:
+        reason = exc.strerror or exc
+        raise CheckpointError(f"{folder}: cannot write here ({reason}); choose another place with --out") from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 # --- shipped policies ------------------------------------------------------------------------

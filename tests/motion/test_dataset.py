@@ -113,3 +113,74 @@ def test_a_folder_of_mixed_formats(tmp_path):
     assert amass.metadata["source_format"] == "amass_smplh" and amass.fps == 100.0
     ik = Motion.load(tmp_path / "out" / "ik.npz")
     assert ik.metadata["dropped_columns"] == ["lumbar_extension"]
+
+
+def _crashing_copy(c3d: Path, out: Path) -> Path:
+    """`c3d` with one parameter byte set to 0xFF where that crashes the C3D library (ezc3d
+    1.7 crashes on many such bytes of the parameter section, which starts at byte 512)."""
+    from biomimic.errors import MotionFormatError
+    from biomimic.motion.c3d import load_c3d
+
+    data = c3d.read_bytes()
+    for i in range(512, len(data)):
+        out.write_bytes(data[:i] + b"\xff" + data[i + 1 :])
+        try:
+            load_c3d(out)
+        except MotionFormatError as exc:
+            if "crashed" in str(exc):
+                return out
+    raise AssertionError("no byte of the parameter section crashes the parser any more")
+
+
+def test_a_c3d_that_crashes_the_parser_fails_alone(tmp_path):
+    src = tmp_path / "src"
+    write_clips(src, "legs22", 3, seconds=0.3, fps=100.0)
+    first = sorted(src.glob("*.c3d"))[0]
+    _crashing_copy(first, src / "damaged.c3d")
+    rows = {r["clip"]: r for r in retarget_dataset(src, tmp_path / "out", DatasetConfig(workers=2), progress=False)}
+    assert rows["damaged"]["status"] == "error" and "crashed" in rows["damaged"]["error"]
+    assert sum(r["status"] == "done" for r in rows.values()) == 3
+    assert (tmp_path / "out" / "summary.json").is_file()
+
+
+def _children(pid: int) -> set[int]:
+    found = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found |= {int(c) for c in (task / "children").read_text().split()}
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")
+
+
+def test_killing_only_the_parent_takes_its_workers_with_it(clips, tmp_path):
+    out = tmp_path / "lib"
+    proc = subprocess.Popen(_cli("retarget", str(clips), "--out", str(out), "--workers", "2"),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.time() + 240
+    while time.time() < deadline and len(list((out / ".cache").rglob("*.json"))) < 2:
+        time.sleep(0.2)
+    workers = _children(proc.pid)
+    assert len(workers) >= 2
+    proc.send_signal(signal.SIGKILL)  # the parent alone, as an OOM killer or `kill -9 PID` would
+    proc.wait()
+    deadline = time.time() + 20
+    while time.time() < deadline and any(_alive(p) for p in workers):
+        time.sleep(0.1)
+    assert not any(_alive(p) for p in workers)
+    rows = retarget_dataset(clips, out, DatasetConfig(), progress=False)  # the rerun finishes the job
+    assert len(rows) == 21 and not list(out.rglob("*.tmp"))
+
+
+def test_an_output_folder_inside_the_sources_is_not_read_as_sources(tmp_path):
+    src = tmp_path / "src"
+    write_clips(src, "legs22", 2, seconds=0.3, fps=100.0)
+    cfg = DatasetConfig(workers=1)
+    retarget_dataset(src, src / "motions", cfg, progress=False)
+    again = retarget_dataset(src, src / "motions", cfg, progress=False)
+    assert sorted(r["clip"] for r in again) == sorted(p.stem for p in src.glob("*.c3d"))

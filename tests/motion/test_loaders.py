@@ -323,3 +323,44 @@ def test_opensim_sto_states_file(tmp_path, legs22):
     sto.write_text("version=1\ninDegrees=no\ntime\tankle_angle_l\n0\t0.1\n")
     with pytest.raises(MotionFormatError, match="no 'endheader' line"):
         load_opensim(sto, legs22)
+
+
+class _Payload:
+    """Unpickling this runs a shell command: what a crafted model file would carry."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_a_pkl_model_runs_no_code_unless_trusted(tmp_path, smplh_model):
+    import pickle
+
+    from biomimic.motion.dataset import DatasetConfig, SourceOptions, retarget_dataset
+
+    marker = tmp_path / "code-ran"
+    models = tmp_path / "models"
+    models.mkdir()
+    with (models / "SMPLH_MALE.pkl").open("wb") as f:
+        pickle.dump({"v_template": _Payload(marker)}, f)
+    with pytest.raises(MotionFormatError, match="--source.trust-pickle"):
+        load_smpl_model(models / "SMPLH_MALE.pkl")
+    clip = _amass(tmp_path / "clip.npz")
+    with pytest.raises(MotionFormatError, match="can run code"):  # found by the folder lookup itself
+        load_amass(clip, model_path=str(models))
+    cfg = DatasetConfig(workers=1, source=SourceOptions(smpl_model=str(models)))
+    rows = retarget_dataset(clip, tmp_path / "out", cfg, progress=False)
+    assert rows[0]["status"] == "error" and "can run code" in rows[0]["error"]
+    assert not marker.exists()
+    # With the opt-in a real pickled model loads, with a warning.
+    with np.load(smplh_model) as f:
+        arrays = {k: f[k] for k in f.files}
+    with (models / "SMPLH_MALE.pkl").open("wb") as f:
+        pickle.dump(arrays, f)
+    with pytest.warns(UserWarning, match="unpickling"):
+        model = load_smpl_model(models / "SMPLH_MALE.pkl", trust_pickle=True)
+    assert model.num_joints == len(SMPLH_JOINTS)

@@ -8,7 +8,8 @@ import torch
 
 from biomimic.errors import ConfigError
 from biomimic.tasks.gait import THESIS_JOINTS, GaitTask, quat_error
-from biomimic.tasks.imitation import GaitOptions, ImitationConfig, make_task
+from biomimic.tasks.imitation import GaitOptions, ImitationConfig
+from biomimic.tasks.registry import make_task
 
 
 def _task(recipe: str, **kw) -> GaitTask:

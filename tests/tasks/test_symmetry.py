@@ -4,7 +4,8 @@ import numpy as np
 import torch
 
 from biomimic.motion.library import load_motion
-from biomimic.tasks.imitation import GaitOptions, ImitationConfig, make_task
+from biomimic.tasks.imitation import GaitOptions, ImitationConfig
+from biomimic.tasks.registry import make_task
 from biomimic.tasks.symmetry import BodyMirror, partner, task_mirrors
 
 

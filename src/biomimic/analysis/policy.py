@@ -11,7 +11,8 @@ import torch
 from biomimic.learn.ppo import PPO
 from biomimic.learn.train import TrainConfig, load_run_config
 from biomimic.runs import load_checkpoint
-from biomimic.tasks.imitation import ImitationTask, make_task
+from biomimic.tasks.imitation import ImitationTask
+from biomimic.tasks.registry import make_task
 
 
 def load_policy(

@@ -25,7 +25,8 @@ from biomimic.errors import CheckpointError, ConfigError
 from biomimic.faults import crash_point
 from biomimic.learn.ppo import PPO, PPOConfig, Rollout
 from biomimic.learn.widen import widen_inputs
-from biomimic.tasks.imitation import ImitationConfig, ImitationTask, make_task
+from biomimic.tasks.imitation import ImitationConfig, ImitationTask
+from biomimic.tasks.registry import make_task
 
 
 @dataclass

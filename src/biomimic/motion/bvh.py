@@ -17,10 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from biomimic.errors import MotionFormatError
+from biomimic.motion.guard import guarded_loader
 from biomimic.motion.kinematics import axis_rotation
 from biomimic.motion.markers import MarkerSet
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
+MAX_DEPTH = 200  # joints below the root; a human skeleton has under 30
 
 
 @dataclass
@@ -56,12 +58,25 @@ class _Parser:
     def number(self, what: str) -> float:
         tok = self.take()
         try:
-            return float(tok)
+            value = float(tok)
         except ValueError:
             self.i -= 1
             raise self.error(f"expected a number for {what}") from None
+        if not np.isfinite(value):
+            self.i -= 1
+            raise self.error(f"{what} must be finite")
+        return value
 
-    def joint(self, parent: int, name: str) -> None:
+    def count(self, what: str, low: int, high: int) -> int:
+        value = self.number(what)
+        if not (value.is_integer() and low <= value <= high):
+            self.i -= 1
+            raise self.error(f"{what} must be a whole number in [{low}, {high}], got {value}")
+        return int(value)
+
+    def joint(self, parent: int, name: str, depth: int = 0) -> None:
+        if depth > MAX_DEPTH:
+            raise self.error(f"the joint hierarchy is deeper than {MAX_DEPTH} levels at {name!r}")
         self.take("{")
         self.take("OFFSET")
         offset = np.array([self.number(f"OFFSET of {name}") for _ in range(3)])
@@ -70,7 +85,7 @@ class _Parser:
         self.joints.append(joint)
         if self.peek().upper() == "CHANNELS":
             self.take()
-            n = int(self.number(f"CHANNELS count of {name}"))
+            n = self.count(f"CHANNELS count of {name}", 0, len(_CHANNELS))
             for _ in range(n):
                 ch = self.take()
                 if ch not in _CHANNELS:
@@ -81,7 +96,7 @@ class _Parser:
         while self.peek() != "}":
             kind = self.take().upper()
             if kind == "JOINT":
-                self.joint(index, self.take())
+                self.joint(index, self.take(), depth + 1)
             elif kind == "END":
                 self.take("Site")
                 self.end_site(index)
@@ -104,12 +119,12 @@ class _Parser:
         self.joint(-1, self.take())
         self.take("MOTION")
         self.take("Frames:")
-        frames = int(self.number("Frames"))
+        frames = self.count("Frames", 0, 10**8)
         self.take("Frame")
         self.take("Time:")
         frame_time = self.number("Frame Time")
-        if frame_time <= 0:
-            raise self.error(f"Frame Time must be positive, got {frame_time}")
+        if not (np.isfinite(frame_time) and 1e-5 <= frame_time <= 10):
+            raise self.error(f"Frame Time must be a positive number of seconds (1e-5 to 10), got {frame_time}")
         values = self.tokens[self.i :]
         expected = frames * self.num_channels
         if len(values) != expected:
@@ -126,9 +141,9 @@ class _Parser:
                 f"{self.path}: frame {bad // self.num_channels}, channel {bad % self.num_channels}: "
                 f"{values[bad]!r} is not a number"
             ) from None
-        bad = ~np.isfinite(data).all(axis=1)
+        bad = ~(np.isfinite(data) & (np.abs(data) < 1e7)).all(axis=1)
         if bad.any():
-            raise MotionFormatError(f"{self.path}: NaN or infinite value in frame {int(np.argmax(bad))}")
+            raise MotionFormatError(f"{self.path}: NaN, infinite or absurd value in frame {int(np.argmax(bad))}")
         return self.joints, 1.0 / frame_time, data
 
 
@@ -140,13 +155,14 @@ def _is_number(s: str) -> bool:
         return False
 
 
+@guarded_loader
 def load_bvh(path: str | os.PathLike, unit: str = "cm", up_axis: str = "y") -> MarkerSet:
     """World positions and orientations of every joint (and End Site, named `<parent>_end`)."""
     path = Path(path)
     if not path.is_file():
         raise MotionFormatError(f"{path}: no such BVH file")
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is not a token
     except UnicodeDecodeError as exc:
         raise MotionFormatError(f"{path}: not a text BVH file ({exc})") from exc
     joints, fps, data = _Parser(text, path).parse()

@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import ctypes
 import hashlib
 import io
 import json
 import multiprocessing
 import os
+import signal
 import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -24,8 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from biomimic.atomic import TEMP_SUFFIX, remove_temp_files, write_atomic
 from biomimic.errors import BioMimicError, MotionFormatError
-from biomimic.motion.library import write_atomic, write_library
+from biomimic.motion.library import write_library
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import QualityThresholds
@@ -60,6 +63,12 @@ class SourceOptions:
     strict_columns: bool | None = None
     """Fail on table columns the body has no joint for. Default: CSV fails (likely a typo),
     .mot/.sto drop and record them (OpenSim results list the subject model's every coordinate)."""
+    trust_pickle: bool = False
+    """Allow SMPL-family model files in `.pkl` form. Unpickling runs whatever code a file names,
+    so BioMimic reads only `.npz` unless you trust the file and say so here."""
+    c3d_timeout_s: float = 60.0
+    """Time one C3D file may take to parse before it counts as damaged (the parser runs in a
+    child process, so a file that hangs or crashes it fails alone)."""
 
 
 @dataclass
@@ -96,7 +105,9 @@ def read_markers(path: Path, opts: SourceOptions) -> tuple[list[tuple[str, Marke
     if suffix == ".bvh":
         return [("", bvh.load_bvh(path, unit=opts.unit or "cm", up_axis=opts.up_axis or "y"))], "bvh"
     if suffix == ".c3d":
-        return [("", c3d.load_c3d(path, up_axis=opts.up_axis or "z", unit=opts.unit))], "c3d"
+        return [
+            ("", c3d.load_c3d(path, up_axis=opts.up_axis or "z", unit=opts.unit, timeout=opts.c3d_timeout_s))
+        ], "c3d"
     if suffix == ".npz":
         try:
             with np.load(path, allow_pickle=False) as f:
@@ -104,13 +115,22 @@ def read_markers(path: Path, opts: SourceOptions) -> tuple[list[tuple[str, Marke
         except Exception as exc:
             raise MotionFormatError(f"{path}: not a readable .npz file ({exc})") from exc
         if {"poses", "trans"} <= keys:
-            return [("", smpl.load_amass(path, opts.smpl_model, opts.up_axis or "z", opts.fps))], "smpl"
+            return [
+                ("", smpl.load_amass(path, opts.smpl_model, opts.up_axis or "z", opts.fps, opts.trust_pickle))
+            ], "smpl"
         if {"root_orient", "pose_body"} <= keys:
             people = smpl.smplx_people(path)
             sets = [
                 (
                     "" if people == 1 else f"_p{p}",
-                    smpl.load_smplx(path, opts.smpl_model, opts.up_axis or "z", opts.fps, p if people > 1 else None),
+                    smpl.load_smplx(
+                        path,
+                        opts.smpl_model,
+                        opts.up_axis or "z",
+                        opts.fps,
+                        p if people > 1 else None,
+                        opts.trust_pickle,
+                    ),
                 )
                 for p in range(people)
             ]
@@ -169,13 +189,18 @@ class ClipConverter:
         return rt.make_motion(qpos, targets, dict(motion.metadata, name=name))
 
 
-def find_sources(src: Path) -> list[Path]:
+def find_sources(src: Path, out: Path | None = None) -> list[Path]:
+    """Motion files under `src`, without hidden ones and without those under `out` (an output
+    folder inside the source tree holds this job's own Motions, not sources)."""
     if src.is_file():
         return [src]
     if not src.is_dir():
         raise MotionFormatError(f"{src}: no such file or folder")
     found = sorted(p for p in src.rglob("*") if p.is_file() and p.suffix.lower() in SOURCE_SUFFIXES)
-    return [p for p in found if not any(part.startswith(".") for part in p.relative_to(src).parts)]
+    found = [p for p in found if not any(part.startswith(".") for part in p.relative_to(src).parts)]
+    if out is not None:
+        found = [p for p in found if not p.resolve().is_relative_to(Path(out).resolve())]
+    return found
 
 
 def _file_hash(path: Path) -> str:
@@ -244,10 +269,12 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
     from tqdm import tqdm
 
     src, out = Path(src), Path(out)
-    sources = find_sources(src)
+    sources = find_sources(src, out)
     if not sources:
         raise MotionFormatError(f"{src}: no motion files ({', '.join(SOURCE_SUFFIXES)})")
     out.mkdir(parents=True, exist_ok=True)
+    for folder in {p.parent for p in out.rglob(f"*{TEMP_SUFFIX}")}:
+        remove_temp_files(folder)  # what writers killed mid-write left
     base = src if src.is_dir() else src.parent
     settings = cfg.key()
     rows, jobs = [], []
@@ -271,7 +298,11 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
         # Spawned workers (a forked copy of a process holding torch/MuJoCo threads can deadlock),
         # one BLAS thread each: the workers are the parallelism.
         ctx = multiprocessing.get_context("spawn")
-        with _single_threaded_children(), ProcessPoolExecutor(min(cfg.workers, len(jobs)), mp_context=ctx) as pool:
+        workers = min(cfg.workers, len(jobs))
+        with (
+            _single_threaded_children(),
+            ProcessPoolExecutor(workers, mp_context=ctx, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool,
+        ):
             futures = [pool.submit(_convert_job, cfg, s, str(out), c, k) for s, c, k in jobs]
             for fut in as_completed(futures):
                 rows.extend(fut.result())
@@ -285,6 +316,16 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
     write_summary(out, rows, time.perf_counter() - start)
     write_library(out, cfg.body, rows, cfg.test_fraction)
     return rows
+
+
+def _die_with_parent(parent: int) -> None:
+    """Pool worker start-up: a killed `retarget` takes its workers (and their memory) with it."""
+    try:
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG (Linux)
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:  # the parent died before the line above took effect
+        os._exit(1)
 
 
 @contextlib.contextmanager

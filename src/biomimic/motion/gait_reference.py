@@ -256,4 +256,5 @@ def build_walk(
         site_pos=site_positions(model, frames, body.mimic_site_ids),
         loop_offset=offset * n_cycles,
         metadata=metadata,
+        stance=stance,
     )

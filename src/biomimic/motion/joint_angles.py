@@ -18,12 +18,14 @@ import numpy as np
 
 from biomimic.bodies.scene import Body
 from biomimic.errors import MotionFormatError
+from biomimic.motion.guard import guarded_loader
 from biomimic.motion.kinematics import SCALAR_JOINTS, apply_joint_equalities, axis_rotation
 from biomimic.motion.motion import Motion
 
 PELVIS_ROTATIONS = ("pelvis_tilt", "pelvis_list", "pelvis_rotation")  # about OpenSim z, x, y, in order
 PELVIS_TRANSLATIONS = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 ANGLE_UNITS = ("deg", "rad")
+MAX_TABLE_VALUE = 1e5  # degrees, metres or seconds: larger is a damaged file
 
 
 def opensim_to_world(forward_axis) -> np.ndarray:
@@ -34,12 +36,13 @@ def opensim_to_world(forward_axis) -> np.ndarray:
     return np.stack([fwd, up, np.cross(fwd, up)], axis=1)
 
 
+@guarded_loader
 def read_opensim_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], bool]:
     """Columns of a `.mot`/`.sto` file and whether its angles are in degrees (`inDegrees`)."""
     path = Path(path)
     if not path.is_file():
         raise MotionFormatError(f"{path}: no such OpenSim file")
-    lines = path.read_text(errors="replace").splitlines()
+    lines = path.read_text(encoding="utf-8-sig", errors="replace").splitlines()
     try:
         end = next(i for i, line in enumerate(lines) if line.strip().lower() == "endheader")
     except StopIteration:
@@ -51,7 +54,10 @@ def read_opensim_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], 
             header[key.strip().lower()] = value.strip().lower()
     if "indegrees" not in header:
         raise MotionFormatError(f"{path}: header has no 'inDegrees=yes|no' line, so the angle unit is unknown")
-    in_degrees = header["indegrees"] in ("yes", "true", "1")
+    flag = header["indegrees"]
+    if flag not in ("yes", "true", "1", "no", "false", "0"):
+        raise MotionFormatError(f"{path}: header field inDegrees={flag!r} is neither yes nor no")
+    in_degrees = flag in ("yes", "true", "1")
     body = [line for line in lines[end + 1 :] if line.strip()]
     if not body:
         raise MotionFormatError(f"{path}: no column labels after 'endheader'")
@@ -59,12 +65,18 @@ def read_opensim_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], 
     return _columns(path, [s.strip() for s in labels], [row.split() for row in body[1:]], first_row=end + 3), in_degrees
 
 
+@guarded_loader
 def read_csv_table(path: str | os.PathLike) -> dict[str, np.ndarray]:
     path = Path(path)
     if not path.is_file():
         raise MotionFormatError(f"{path}: no such CSV file")
-    with path.open(newline="") as f:
-        rows = [r for r in csv.reader(f) if r and any(c.strip() for c in r)]
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as f:  # a byte-order mark is not a label
+            rows = [r for r in csv.reader(f) if r and any(c.strip() for c in r)]
+    except UnicodeDecodeError as exc:
+        raise MotionFormatError(f"{path}: not UTF-8 text ({exc}); save the CSV as UTF-8") from exc
+    except csv.Error as exc:
+        raise MotionFormatError(f"{path}: not a readable CSV file ({exc})") from exc
     if not rows:
         raise MotionFormatError(f"{path}: empty CSV file")
     return _columns(path, [s.strip() for s in rows[0]], rows[1:], first_row=2)
@@ -92,6 +104,13 @@ def _columns(path: Path, labels: list[str], rows: list[list[str]], first_row: in
     if bad.any():
         r, c = np.argwhere(bad)[0]
         raise MotionFormatError(f"{path}: line {first_row + r}, column {labels[c]!r} is NaN or infinite")
+    absurd = np.abs(data) > MAX_TABLE_VALUE
+    if absurd.any():
+        r, c = np.argwhere(absurd)[0]
+        raise MotionFormatError(
+            f"{path}: line {first_row + r}, column {labels[c]!r} is {data[r, c]:.3g}, beyond any angle, "
+            "position or time a joint-angle table holds"
+        )
     return {label: data[:, c] for c, label in enumerate(labels)}
 
 
@@ -160,13 +179,14 @@ def table_to_motion(
     if unknown:
         msg = f"{path}: columns with no joint in body {body.info.name!r}: {', '.join(unknown)}"
         if strict:
-            raise MotionFormatError(msg + " (use strict=False / --lenient to drop them)")
+            raise MotionFormatError(msg + " (--source.no-strict-columns drops them)")
         warnings.warn(msg + "; dropped", stacklevel=2)
     apply_joint_equalities(model, qpos)
     metadata = {"format": source_format, "source": str(path), "mapped_columns": used, "dropped_columns": unknown}
     return Motion.from_poses(body, qpos, rate, metadata)
 
 
+@guarded_loader
 def load_opensim(path: str | os.PathLike, body: Body, fps: float | None = None, strict: bool = False) -> Motion:
     """An OpenSim `.mot`/`.sto` coordinates file. Not strict by default: IK results name every
     coordinate of the subject's full model, and a leg body simply has fewer."""
@@ -174,6 +194,7 @@ def load_opensim(path: str | os.PathLike, body: Body, fps: float | None = None, 
     return table_to_motion(table, body, in_degrees, Path(path), fps, strict, "opensim")
 
 
+@guarded_loader
 def load_angle_csv(
     path: str | os.PathLike, body: Body, angle_unit: str = "deg", fps: float | None = None, strict: bool = True
 ) -> Motion:

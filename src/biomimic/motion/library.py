@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from importlib.resources import files
 from pathlib import Path
 
+from biomimic.atomic import write_atomic
 from biomimic.errors import MotionFormatError
 from biomimic.motion.motion import Motion
 
@@ -38,17 +37,6 @@ def split_of(clip: str, test_fraction: float) -> str:
     """A clip's split from a hash of its name: stable when clips are added or removed."""
     h = int(hashlib.sha256(clip.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF
     return "test" if h < test_fraction else "train"
-
-
-def write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_library(folder: Path, body: str, rows: list[dict], test_fraction: float = 0.1) -> dict:

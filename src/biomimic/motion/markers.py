@@ -18,6 +18,7 @@ UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
 # Rotation taking a Y-up frame (x right/forward, y up) to Z-up: y -> z, z -> -y (right-handed).
 _Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 UP_AXES = ("z", "y")
+MAX_DISTANCE_M = 1e4  # farther from the origin than any capture volume or treadmill walk
 
 
 def unit_scale(unit: str) -> float:
@@ -64,6 +65,11 @@ class MarkerSet:
             raise MotionFormatError(
                 f"{self.source or 'markers'}: rotations must have shape {self.positions.shape + (3,)}"
             )
+        if np.isinf(self.positions).any():  # NaN is a lost marker, infinity is a broken file
+            t, m = np.argwhere(np.isinf(self.positions))[0][:2]
+            raise MotionFormatError(f"{self.source or 'markers'}: point {self.names[m]!r} is infinite at frame {t}")
+        if self.rotations is not None and not np.isfinite(self.rotations).all():
+            raise MotionFormatError(f"{self.source or 'markers'}: rotations have NaN or infinite values")
 
     @property
     def num_frames(self) -> int:
@@ -82,6 +88,12 @@ class MarkerSet:
         """Convert from a source in `unit` with `up_axis` up to metres, z up."""
         R = up_rotation(up_axis)
         pos = unit_scale(unit) * self.positions @ R.T
+        far = np.nanmax(np.abs(pos), initial=0.0)
+        if far > MAX_DISTANCE_M:
+            raise MotionFormatError(
+                f"{self.source or 'markers'}: a point lies {far:.3g} m from the origin (read as {unit!r}); "
+                f"capture volumes span metres, so the file is damaged or its unit is wrong (--source.unit)"
+            )
         rot = None if self.rotations is None else R @ self.rotations
         meta = dict(self.metadata, converted_from={"unit": unit, "up_axis": up_axis})
         return MarkerSet(self.fps, list(self.names), pos, rot, self.source, meta)

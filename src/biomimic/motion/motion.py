@@ -10,17 +10,21 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from biomimic.atomic import atomic_open
 from biomimic.errors import MotionFormatError
+from biomimic.motion.guard import guarded_loader
 from biomimic.motion.signals import resample_grid
 
 SCHEMA_VERSION = 1
+MAX_ABS_VALUE = 1e4
+"""Bound on every position (m), angle (rad) and velocity (m/s, rad/s) of a Motion: beyond it a
+value is a damaged file or a diverged solve, not motion."""
 _REQUIRED = ("schema_version", "fps", "qpos", "qvel", "joint_names", "body", "metadata")
 
 
@@ -36,6 +40,8 @@ class Motion:
     # Root displacement added each time a cyclic motion wraps around; None: not cyclic.
     loop_offset: np.ndarray | None = None
     metadata: dict = field(default_factory=dict)
+    # (T, 2: right, left) stance flags from the source's own gait events, where it has them.
+    stance: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.check()
@@ -93,11 +99,33 @@ class Motion:
                 )
             arrays["site_pos"] = self.site_pos
         for name, arr in arrays.items():
+            if not np.issubdtype(arr.dtype, np.number):
+                raise MotionFormatError(f"{name} must hold numbers, got {arr.dtype}")
             bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
             if bad.any():
                 raise MotionFormatError(f"{name} has NaN or infinite values, first at frame {int(np.argmax(bad))}")
-        if self.loop_offset is not None and np.shape(self.loop_offset) != (3,):
-            raise MotionFormatError(f"loop_offset must have shape (3,), got {np.shape(self.loop_offset)}")
+            far = np.abs(arr.reshape(arr.shape[0], -1)).max(axis=1) > MAX_ABS_VALUE
+            if far.any():
+                raise MotionFormatError(
+                    f"{name} has values beyond {MAX_ABS_VALUE:g}, first at frame {int(np.argmax(far))}: "
+                    "a damaged file or a diverged solve"
+                )
+        if self.loop_offset is not None:
+            offset = np.asarray(self.loop_offset)
+            if offset.shape != (3,) or not np.issubdtype(offset.dtype, np.number):
+                raise MotionFormatError(f"loop_offset must be 3 numbers, got shape {offset.shape}")
+            if not (np.isfinite(offset).all() and np.abs(offset).max() <= MAX_ABS_VALUE):
+                raise MotionFormatError(f"loop_offset must be finite and within {MAX_ABS_VALUE:g} m, got {offset}")
+        if self.stance is not None:
+            if np.shape(self.stance) != (self.qpos.shape[0], 2) or np.asarray(self.stance).dtype != bool:
+                raise MotionFormatError(
+                    f"stance must be (frames={self.qpos.shape[0]}, 2) booleans (right, left), "
+                    f"got {np.asarray(self.stance).dtype} {np.shape(self.stance)}"
+                )
+        if not isinstance(self.metadata, dict):
+            raise MotionFormatError(f"metadata must be a JSON object, got {type(self.metadata).__name__}")
+        if len(set(self.joint_names)) != len(self.joint_names):
+            raise MotionFormatError("joint_names has duplicates")
 
     def check_body(self, model: mujoco.MjModel) -> None:
         """The motion fits `model`: same joints in the same order, same qpos/qvel sizes."""
@@ -119,7 +147,9 @@ class Motion:
 
     # --- storage --------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
-        """Write atomically: a crash mid-write never leaves a truncated file at `path`."""
+        """Write atomically: a crash mid-write never leaves a truncated file at `path`. The
+        motion is checked first, so nothing invalid is ever written."""
+        self.check()
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {
@@ -136,18 +166,14 @@ class Motion:
             arrays["site_pos"] = self.site_pos.astype(np.float64)
         if self.loop_offset is not None:
             arrays["loop_offset"] = np.asarray(self.loop_offset, dtype=np.float64)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez_compressed(f, **arrays)
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        if self.stance is not None:
+            arrays["stance"] = np.asarray(self.stance, dtype=bool)
+        with atomic_open(path, "wb") as f:
+            np.savez_compressed(f, **arrays)
         return path
 
     @classmethod
+    @guarded_loader
     def load(cls, path: str | os.PathLike) -> Motion:
         path = Path(path)
         if not path.is_file():
@@ -160,9 +186,17 @@ class Motion:
         missing = [k for k in _REQUIRED if k not in data]
         if missing:
             raise MotionFormatError(f"{path}: missing array(s) {missing}")
-        version = int(data["schema_version"])
-        if version != SCHEMA_VERSION:
-            raise MotionFormatError(f"{path}: schema version {version}, this BioMimic reads {SCHEMA_VERSION}")
+        version = data["schema_version"]
+        if version.shape != () or not np.issubdtype(version.dtype, np.integer) or int(version) != SCHEMA_VERSION:
+            raise MotionFormatError(f"{path}: schema version {version!r}, this BioMimic reads {SCHEMA_VERSION}")
+        for key in ("fps", "body", "metadata"):
+            if data[key].shape != ():
+                raise MotionFormatError(f"{path}: {key!r} must be a single value, got shape {data[key].shape}")
+        for key in ("joint_names", "site_names"):
+            if key in data and (data[key].ndim != 1 or data[key].dtype.kind != "U"):
+                raise MotionFormatError(
+                    f"{path}: {key!r} must be a list of names, got {data[key].dtype} {data[key].shape}"
+                )
         try:
             metadata = json.loads(str(data["metadata"]))
         except json.JSONDecodeError as exc:
@@ -178,6 +212,7 @@ class Motion:
                 site_pos=data.get("site_pos"),
                 loop_offset=data.get("loop_offset"),
                 metadata=metadata,
+                stance=data.get("stance"),
             )
         except MotionFormatError as exc:
             raise MotionFormatError(f"{path}: {exc}") from exc
@@ -216,6 +251,10 @@ class Motion:
         site_pos = None
         if src_sites is not None:
             site_pos = (1 - w[:, :, None]) * src_sites[i0] + w[:, :, None] * src_sites[i0 + 1]
+        stance = None
+        if self.stance is not None:  # the nearest source frame's flags
+            src_stance = np.concatenate([self.stance, self.stance[:1]]) if self.cyclic else self.stance
+            stance = src_stance[i0 + (w[:, 0] >= 0.5)]
         meta = dict(self.metadata, resampled_from_fps=self.fps)
         return Motion(
             fps=fps,
@@ -227,4 +266,5 @@ class Motion:
             site_pos=site_pos,
             loop_offset=self.loop_offset,
             metadata=meta,
+            stance=stance,
         )

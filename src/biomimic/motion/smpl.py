@@ -14,15 +14,18 @@ from __future__ import annotations
 
 import os
 import pickle
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from biomimic.errors import MotionFormatError
+from biomimic.motion.guard import guarded_loader
 from biomimic.motion.markers import MarkerSet
 
 MODEL_PATH_ENV = "BIOMIMIC_SMPL_MODEL"
+MODEL_ARRAYS = ("v_template", "shapedirs", "J_regressor", "kintree_table")
 
 BODY_JOINTS = [
     "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2", "left_ankle",
@@ -102,14 +105,26 @@ def _as_dense(value) -> np.ndarray:
     return np.asarray(value, dtype=np.float64)
 
 
-def load_smpl_model(path: str | os.PathLike) -> SMPLModel:
+@guarded_loader
+def load_smpl_model(path: str | os.PathLike, trust_pickle: bool = False) -> SMPLModel:
+    """The model's arrays from an `.npz`, or from a `.pkl` only with `trust_pickle`: reading a
+    pickle runs whatever code the file names, so an untrusted one must never be opened."""
     path = Path(path)
     if not path.is_file():
-        raise MotionFormatError(f"SMPL model file {path} does not exist (setting: --smpl-model or ${MODEL_PATH_ENV})")
+        raise MotionFormatError(
+            f"SMPL model file {path} does not exist (setting: --source.smpl-model or ${MODEL_PATH_ENV})"
+        )
+    if path.suffix == ".pkl" and not trust_pickle:
+        raise MotionFormatError(
+            f"{path}: a .pkl model file can run code when it is read, so BioMimic does not open it by itself; "
+            f"convert it once to .npz (arrays {', '.join(MODEL_ARRAYS)}), or pass --source.trust-pickle "
+            "if you trust where the file came from"
+        )
     try:
         if path.suffix == ".pkl":
+            warnings.warn(f"{path}: unpickling a model file (--source.trust-pickle)", stacklevel=2)
             with path.open("rb") as f:
-                data = pickle.load(f, encoding="latin1")
+                data = pickle.load(f, encoding="latin1")  # only behind the trust_pickle opt-in
         else:
             with np.load(path, allow_pickle=False) as f:
                 data = {k: f[k] for k in f.files}
@@ -120,7 +135,7 @@ def load_smpl_model(path: str | os.PathLike) -> SMPLModel:
         ) from exc
     except Exception as exc:
         raise MotionFormatError(f"{path}: not a readable SMPL model file ({exc})") from exc
-    missing = [k for k in ("v_template", "shapedirs", "J_regressor", "kintree_table") if k not in data]
+    missing = [k for k in MODEL_ARRAYS if k not in data]
     if missing:
         raise MotionFormatError(f"{path}: SMPL model file lacks {missing}")
     v = _as_dense(data["v_template"])
@@ -128,13 +143,23 @@ def load_smpl_model(path: str | os.PathLike) -> SMPLModel:
     J_reg = _as_dense(data["J_regressor"])
     parents = np.asarray(data["kintree_table"], dtype=np.int64)[0].copy()
     parents[0] = -1
-    if shapedirs.ndim != 3 or shapedirs.shape[:2] != v.shape or J_reg.shape[1] != v.shape[0]:
+    if (
+        v.ndim != 2
+        or v.shape[1] != 3
+        or shapedirs.ndim != 3
+        or shapedirs.shape[:2] != v.shape
+        or J_reg.ndim != 2
+        or J_reg.shape[1] != v.shape[0]
+    ):
         raise MotionFormatError(
             f"{path}: inconsistent model arrays: v_template {v.shape}, shapedirs {shapedirs.shape}, "
             f"J_regressor {J_reg.shape}"
         )
-    if len(parents) != J_reg.shape[0] or np.any(parents[1:] >= np.arange(1, len(parents))):
+    if len(parents) != J_reg.shape[0] or np.any(parents[1:] >= np.arange(1, len(parents))) or np.any(parents[1:] < 0):
         raise MotionFormatError(f"{path}: kintree_table must list each joint's parent before it")
+    for name, arr in (("v_template", v), ("shapedirs", shapedirs), ("J_regressor", J_reg)):
+        if not np.isfinite(arr).all():
+            raise MotionFormatError(f"{path}: SMPL model array {name!r} has NaN or infinite values")
     return SMPLModel(v, shapedirs, J_reg, parents, str(path))
 
 
@@ -145,7 +170,7 @@ def resolve_model_path(model_path: str | None, gender: str, family: str) -> Path
     if not setting:
         raise MotionFormatError(
             f"{family} files need your own licensed SMPL-family model file to compute joint positions; "
-            f"set it with --smpl-model PATH or the environment variable {MODEL_PATH_ENV}"
+            f"set it with --source.smpl-model PATH or the environment variable {MODEL_PATH_ENV}"
         )
     root = Path(setting).expanduser()
     if root.is_file():
@@ -161,7 +186,7 @@ def resolve_model_path(model_path: str | None, gender: str, family: str) -> Path
         if c.is_file():
             return c
     raise MotionFormatError(
-        f"no {family} model for gender {g!r} under {root} (setting: --smpl-model or ${MODEL_PATH_ENV}); "
+        f"no {family} model for gender {g!r} under {root} (setting: --source.smpl-model or ${MODEL_PATH_ENV}); "
         f"looked for {', '.join(str(c.relative_to(root)) for c in candidates)}"
     )
 
@@ -195,10 +220,15 @@ def _field(data: dict, key: str, path: Path, shape_tail: tuple[int, ...] | None 
 def _frame_rate(data: dict, path: Path, fps: float | None) -> float:
     for key in _FPS_KEYS:
         if key in data:
-            return float(data[key])
+            rate = np.asarray(data[key], dtype=np.float64)
+            if rate.size != 1 or not (np.isfinite(rate.item()) and 0 < rate.item() <= 10_000):
+                raise MotionFormatError(
+                    f"{path}: field {key!r} must be a frame rate in (0, 10000], got {rate.ravel()[:3]}"
+                )
+            return float(rate.item())
     if fps:
         return float(fps)
-    raise MotionFormatError(f"{path}: no frame rate field ({', '.join(_FPS_KEYS)}); pass the rate with --fps")
+    raise MotionFormatError(f"{path}: no frame rate field ({', '.join(_FPS_KEYS)}); pass the rate with --source.fps")
 
 
 def _gender(data: dict) -> str:
@@ -215,8 +245,13 @@ def is_smplx(data: dict) -> bool:
     return "pose_body" in data and "root_orient" in data
 
 
+@guarded_loader
 def load_amass(
-    path: str | os.PathLike, model_path: str | None = None, up_axis: str = "z", fps: float | None = None
+    path: str | os.PathLike,
+    model_path: str | None = None,
+    up_axis: str = "z",
+    fps: float | None = None,
+    trust_pickle: bool = False,
 ) -> MarkerSet:
     """An AMASS SMPL-H clip (`poses` (T, 156), `trans`, `betas`, `gender`, `mocap_framerate`)."""
     path = Path(path)
@@ -233,7 +268,7 @@ def load_amass(
         raise MotionFormatError(f"{path}: 'poses' has {len(poses)} frames but 'trans' has {len(trans)}")
     betas = _field(data, "betas", path) if "betas" in data else np.zeros(10)
     rate = _frame_rate(data, path, fps)
-    model = load_smpl_model(resolve_model_path(model_path, _gender(data), "SMPLH"))
+    model = load_smpl_model(resolve_model_path(model_path, _gender(data), "SMPLH"), trust_pickle)
     pose = poses.reshape(len(poses), -1, 3)
     if pose.shape[1] < model.num_joints:
         raise MotionFormatError(
@@ -245,6 +280,7 @@ def load_amass(
 _PER_PERSON = {"root_orient": 2, "pose_body": 2, "pose_hand": 2, "pose_jaw": 2, "pose_eye": 2, "trans": 2, "betas": 1}
 
 
+@guarded_loader
 def smplx_people(path: str | os.PathLike) -> int:
     """How many people an SMPL-X parameter file holds: two-person data (e.g. a supporter and a
     recipient) stacks each field along a leading person axis, (P, T, ...)."""
@@ -254,12 +290,14 @@ def smplx_people(path: str | os.PathLike) -> int:
     return int(data["root_orient"].shape[0]) if np.ndim(data["root_orient"]) == 3 else 1
 
 
+@guarded_loader
 def load_smplx(
     path: str | os.PathLike,
     model_path: str | None = None,
     up_axis: str = "z",
     fps: float | None = None,
     person: int | None = None,
+    trust_pickle: bool = False,
 ) -> MarkerSet:
     """SMPL-X parameters (`root_orient`, `pose_body`, `pose_hand`, `trans`, `betas`[, `pose_jaw`,
     `pose_eye`]), of one person; `person` picks one from a multi-person file."""
@@ -292,7 +330,7 @@ def load_smplx(
     if betas.ndim == 2:  # per-frame betas in some exports: the subject's shape is constant
         betas = betas[0]
     rate = _frame_rate(data, path, fps)
-    model = load_smpl_model(resolve_model_path(model_path, _gender(data), "SMPLX"))
+    model = load_smpl_model(resolve_model_path(model_path, _gender(data), "SMPLX"), trust_pickle)
     if model.num_joints != len(SMPLX_JOINTS):
         raise MotionFormatError(
             f"{path}: SMPL-X parameters need a 55-joint SMPL-X model, {model.path} has {model.num_joints}"

@@ -133,6 +133,8 @@ class Frame(NamedTuple):
 class ImitationTask:
     def __init__(self, cfg: ImitationConfig, sim: Simulator | None = None, body: Body | None = None):
         self.cfg = cfg
+        if cfg.num_envs < 1:
+            raise ConfigError(f"num_envs must be at least 1, got {cfg.num_envs}")
         mu = cfg.friction_range
         if mu and not (len(mu) == 2 and 0 < mu[0] <= mu[1]):
             raise ConfigError(f"friction_range must be (low, high) with 0 < low <= high, got {cfg.friction_range}")
@@ -402,13 +404,3 @@ class ImitationTask:
             frame = self._frame(s.qpos, s.site_pos)
         obs = self._safe_observe(s, frame)
         return obs, reward, terminated, truncated, info
-
-
-def make_task(cfg: ImitationConfig) -> ImitationTask:
-    torch.manual_seed(cfg.seed)
-    np.random.seed(cfg.seed)
-    if cfg.gait.recipe != "none":
-        from biomimic.tasks.gait import GaitTask
-
-        return GaitTask(cfg)
-    return ImitationTask(cfg)
