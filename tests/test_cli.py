@@ -179,5 +179,5 @@ def test_build_walk_writes_only_where_it_is_told(tmp_path):
 
     before = bundled_motion_path("legs22").stat().st_mtime_ns
     result = _run("build-walk")
-    assert result.returncode != 0 and "out" in result.stderr.lower()
+    assert result.returncode == 2 and "required" in result.stderr.lower()
     assert bundled_motion_path("legs22").stat().st_mtime_ns == before

@@ -338,7 +338,8 @@ def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
     write_atomic(out / CONFIG, json.dumps(config, indent=2))
     slim = {
         "ppo": {k: state["ppo"][k] for k in ("agent", "normalizer", "learning_rate")},
-        **{k: state[k] for k in ("global_step", "iteration", "obs_dim", "act_dim")},
+        **{k: state[k] for k in ("global_step", "iteration", "obs_dim", "act_dim") if k in state},
+        **({"obs_layout": state["obs_layout"]} if "obs_layout" in state else {}),
         "rng": state["rng"],
     }
     with atomic_open(out / "checkpoints" / LATEST, "wb") as f:

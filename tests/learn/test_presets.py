@@ -39,7 +39,7 @@ def test_init_from_a_run_with_other_sizes_is_a_clear_error(tmp_path):
     level = train(_small(preset("walk-level"), tmp_path, "level", 8 * 16))
     cfg = _small(preset("walk-level", recipe="thesis"), tmp_path, "thesis", 8 * 16)
     cfg.init_from = str(level)
-    with pytest.raises(CheckpointError, match="observations"):
+    with pytest.raises(CheckpointError, match="trained on inputs this task does not have"):
         Trainer(cfg, tmp_path / "thesis")
 
 

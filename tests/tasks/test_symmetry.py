@@ -5,6 +5,7 @@ import torch
 
 from biomimic.motion.library import load_motion
 from biomimic.tasks.imitation import GaitOptions, ImitationConfig
+from biomimic.tasks.observations import concat
 from biomimic.tasks.registry import make_task
 from biomimic.tasks.symmetry import BodyMirror, partner, task_mirrors
 
@@ -37,16 +38,17 @@ def test_a_mirrored_pose_observes_as_the_mirrored_observation():
     qvel[1, 3:6] = torch.tensor(bm.pseudo_sign, dtype=torch.float32) * qvel[0, 3:6]  # body-frame spin
     task.sim.reset(torch.arange(2), qpos, qvel)
     s = task.sim.state()
-    obs = task._observe(s, task._frame(s.qpos, s.site_pos))
+    obs = concat(task._observe(s, task._frame(s.qpos, s.site_pos)))
     obs_m, _ = task_mirrors(task)
     mirrored = obs_m(obs[:1])[0]
-    nj, nu = len(task.joint_qadr), task.act_dim
+    cols = task.obs_layout.slices()
     # Body state: height, gravity, velocities, joint angles and velocities, muscle lengths and velocities ...
-    proprio = slice(0, 10 + 2 * nj + 2 * nu)
-    torch.testing.assert_close(obs[1, proprio], mirrored[proprio], atol=2e-3, rtol=1e-3)
+    proprio = ["root_height", "gravity_b", "root_lin_vel_h", "root_ang_vel_b", "joint_pos", "joint_vel"]
+    for term in [*proprio, "muscle_length", "muscle_velocity"]:
+        torch.testing.assert_close(obs[1, cols[term]], mirrored[cols[term]], atol=2e-3, rtol=1e-3)
     # ... and muscle forces, where passive force is steep enough that sub-millimetre path differences
     # between the model's two legs show (vasti: 5 %).
-    forces = slice(10 + 2 * nj + 2 * nu, 10 + 2 * nj + 3 * nu)
+    forces = cols["muscle_force"]
     torch.testing.assert_close(obs[1, forces], mirrored[forces], atol=2e-3, rtol=0.1)
     # Site positions of the mirrored pose are the mirrored site positions.
     rel = task._frame(s.qpos, s.site_pos).rel_sites

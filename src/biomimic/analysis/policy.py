@@ -8,10 +8,12 @@ from pathlib import Path
 
 import torch
 
+from biomimic.errors import CheckpointError
 from biomimic.learn.ppo import PPO
 from biomimic.learn.train import TrainConfig, load_run_config
 from biomimic.runs import load_checkpoint
 from biomimic.tasks.imitation import ImitationTask
+from biomimic.tasks.observations import checkpoint_layout
 from biomimic.tasks.registry import make_task
 
 
@@ -25,6 +27,12 @@ def load_policy(
     cfg.task = dataclasses.replace(cfg.task, **overrides)
     state = load_checkpoint(run_dir, checkpoint)
     task = make_task(cfg.task)
+    trained_on = checkpoint_layout(state, task.obs_layout)
+    if trained_on != task.obs_layout:
+        raise CheckpointError(
+            f"{run_dir}: its policy reads the observation terms {trained_on.to_json()}, the task builds "
+            f"{task.obs_layout.to_json()}"
+        )
     ppo = PPO(task.obs_dim, task.act_dim, cfg.ppo)
     ppo.load_state_dict(state["ppo"])
     ppo.agent.eval()

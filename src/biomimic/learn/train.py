@@ -26,6 +26,7 @@ from biomimic.faults import crash_point
 from biomimic.learn.ppo import PPO, PPOConfig, Rollout
 from biomimic.learn.widen import widen_inputs
 from biomimic.tasks.imitation import ImitationConfig, ImitationTask
+from biomimic.tasks.observations import checkpoint_layout, column_map
 from biomimic.tasks.registry import make_task
 
 
@@ -44,7 +45,7 @@ class TrainConfig:
     init_from: str = ""
     """Start from the latest checkpoint of this run folder or shipped policy (policy, value,
     normalizer): fine-tuning, e.g. a rough-ground policy from a level-ground one. Action sizes must
-    match; observations too, or this task must append inputs to that run's (`extends_obs_of`)."""
+    match; observation terms are matched by name, and terms the policy lacks start at zero weight."""
     terrain_curriculum: tuple[float, ...] = ()
     """Rough-terrain heights (m) trained in turn, each for an equal share of the steps; empty: the
     task's own terrain throughout."""
@@ -89,19 +90,23 @@ class Trainer:
         self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=self.global_step)
 
     def _initial_policy(self, run: str) -> dict:
-        """The PPO state to fine-tune from: the run's own, or widened when this task appends
-        inputs (e.g. the gait phase) to the observation that run was trained on."""
+        """The PPO state to fine-tune from: the run's own, or widened (by term name) when this
+        task observes terms that run's policy did not (e.g. the gait phase)."""
         run = runs.resolve_run(run)
         start = runs.load_checkpoint(run)
-        obs_dim, act_dim = self.task.obs_dim, self.task.act_dim
-        if start["act_dim"] != act_dim or start["obs_dim"] not in (obs_dim, self.task.extends_obs_of):
+        if start["act_dim"] != self.task.act_dim:
             raise CheckpointError(
-                f"{run}: its policy takes {start['obs_dim']} observations / {start['act_dim']} actions, "
-                f"this task has {obs_dim} / {act_dim}"
+                f"{run}: its policy gives {start['act_dim']} actions, this task takes {self.task.act_dim}"
             )
-        if start["obs_dim"] < obs_dim:
-            print(f"init-from {run}: {obs_dim - start['obs_dim']} new inputs start with zero weight")
-            return widen_inputs(start["ppo"], obs_dim)
+        old, new = checkpoint_layout(start, self.task.obs_layout), self.task.obs_layout
+        try:
+            column_map(old, new)
+        except CheckpointError as exc:
+            raise CheckpointError(f"{run}: {exc}") from None
+        if old != new:
+            added = [n for n in new.names if n not in old.names]
+            print(f"init-from {run}: new inputs {', '.join(added) or '(reordered)'} start with zero weight")
+            return widen_inputs(start["ppo"], old, new)
         return start["ppo"]
 
     def _curriculum_height(self) -> float | None:
@@ -132,6 +137,7 @@ class Trainer:
             "iteration": self.iteration,
             "rng": runs.rng_state(),
             "obs_dim": self.task.obs_dim,
+            "obs_layout": self.task.obs_layout.to_json(),
             "act_dim": self.task.act_dim,
         }
 

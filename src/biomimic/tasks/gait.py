@@ -62,8 +62,6 @@ class GaitTask(ImitationTask):
         self.recipe = cfg.gait.recipe
         self._prev_root_vel = None
         super().__init__(cfg, **kwargs)
-        if self.recipe == "tracking":
-            self.extends_obs_of = self.obs_dim - 2  # the imitation observation, then the phase
 
     def _setup(self) -> None:
         """Indices and constants, once the body and reference exist."""
@@ -86,34 +84,33 @@ class GaitTask(ImitationTask):
         return super().reset(starts)
 
     # --- observations ----------------------------------------------------------------------
-    def _observe(self, s: SimState, frame: Frame) -> torch.Tensor:
+    def _observe(self, s: SimState, frame: Frame) -> list[tuple[str, torch.Tensor]]:
         phase_frame = self.start + self.t
         length = self.ref.lengths[self.clip]
         phase = 2 * torch.pi * torch.remainder(phase_frame, length).float() / length.float()
         cycle = torch.stack([torch.sin(phase), torch.cos(phase)], dim=1)
         if self.recipe == "tracking":
-            return torch.cat([super()._observe(s, frame), cycle], dim=1)
+            return [*super()._observe(s, frame), ("gait_phase", cycle)]
         heading = frame.heading
         root_vel = to_frame(heading, s.qvel[:, :3])
         prev = self._prev_root_vel if self._prev_root_vel is not None else root_vel
         self._prev_root_vel = root_vel
         ref = self.ref.at(phase_frame, self.clip)
         rel_vel = to_frame(heading, s.site_vel - s.qvel[:, None, :3])
-        parts = [
-            s.qpos[:, 2:3],
-            -frame.root_mat[:, 2, :],
-            root_vel,
-            s.qvel[:, 3:6],
-            (root_vel - prev) / self.dt,  # pelvis acceleration
-            s.qpos[:, self.joint_qadr],
-            0.1 * s.qvel[:, self.joint_vadr],
-            frame.rel_sites.flatten(1),
-            0.1 * rel_vel.flatten(1),
-            ref.qpos[:, self.thesis_qadr],
-            0.1 * ref.qvel[:, self.thesis_vadr],
-            quat_error(s.qpos[:, 3:7], ref.qpos[:, 3:7]),
+        return [
+            ("root_height", s.qpos[:, 2:3]),
+            ("gravity_b", -frame.root_mat[:, 2, :]),
+            ("root_lin_vel_h", root_vel),
+            ("root_ang_vel_b", s.qvel[:, 3:6]),
+            ("root_lin_acc_h", (root_vel - prev) / self.dt),  # pelvis acceleration
+            ("joint_pos", s.qpos[:, self.joint_qadr]),
+            ("joint_vel", 0.1 * s.qvel[:, self.joint_vadr]),
+            ("site_pos", frame.rel_sites.flatten(1)),
+            ("site_vel", 0.1 * rel_vel.flatten(1)),
+            ("ref_gait_angles", ref.qpos[:, self.thesis_qadr]),
+            ("ref_gait_angle_vel", 0.1 * ref.qvel[:, self.thesis_vadr]),
+            ("ref_pelvis_orientation_error", quat_error(s.qpos[:, 3:7], ref.qpos[:, 3:7])),
         ]
-        return torch.cat(parts, dim=1)
 
     # --- reward and termination ------------------------------------------------------------
     def _velocity_goal(self, s: SimState, frame: Frame, ref: ReferenceFrame) -> torch.Tensor:

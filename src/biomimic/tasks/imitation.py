@@ -24,6 +24,7 @@ from biomimic.errors import ConfigError
 from biomimic.motion.library import load_motions
 from biomimic.sim import MujocoCPUSimulator, SimState, Simulator
 from biomimic.tasks.geometry import heading_rotation, quat_to_mat, rotation_angle, to_frame
+from biomimic.tasks.observations import ObsLayout, concat
 from biomimic.tasks.reference import ReferenceFrame, ReferenceTrajectory
 from biomimic.tasks.rewards import RewardScales, RewardWeights, mean_sq, mean_sq_norm, tracking_reward
 from biomimic.tasks.sampling import ClipSampler
@@ -186,10 +187,8 @@ class ImitationTask:
         self.episode_return = torch.zeros(n, device=self.device)
         self.anchor = torch.zeros(n, 3, device=self.device)  # the reference's horizontal shift (follow_radius)
         self._setup()
+        self.obs_layout: ObsLayout | None = None  # set by the first observation
         self.obs_dim = self.reset().shape[1]
-        # A task that appends inputs to another's observation names that one's size here, so a
-        # policy trained on it can be fine-tuned with the new inputs (`widen_inputs`).
-        self.extends_obs_of: int | None = None
 
     def _set_ground_variants(self, floor: Floor | None) -> int:
         """Hand the simulator its ground variants (see `ground_variants`); return how many."""
@@ -279,32 +278,45 @@ class ImitationTask:
         return self._safe_observe(s, self._frame(s.qpos, s.site_pos))
 
     # --- observation ----------------------------------------------------------------------
-    def _observe(self, s: SimState, frame: Frame) -> torch.Tensor:
-        n = self.num_envs
+    def _observe(self, s: SimState, frame: Frame) -> list[tuple[str, torch.Tensor]]:
+        """The observation's named terms, in order (`tasks/observations.py`)."""
         root, heading, sim_rel = frame.root, frame.heading, frame.rel_sites
         parts = []
         if self.free_root:
             gravity = -frame.root_mat[:, 2, :]  # world -z in the root frame: the third row of R, negated
-            parts += [s.qpos[:, 2:3], gravity, to_frame(heading, s.qvel[:, :3]), s.qvel[:, 3:6]]
-        parts += [s.qpos[:, self.joint_qadr], 0.1 * s.qvel[:, self.joint_vadr]]
-        parts += [s.muscle_length, 0.1 * s.muscle_velocity, 1e-3 * s.muscle_force, s.act]
+            parts += [
+                ("root_height", s.qpos[:, 2:3]),
+                ("gravity_b", gravity),
+                ("root_lin_vel_h", to_frame(heading, s.qvel[:, :3])),
+                ("root_ang_vel_b", s.qvel[:, 3:6]),
+            ]
+        parts += [("joint_pos", s.qpos[:, self.joint_qadr]), ("joint_vel", 0.1 * s.qvel[:, self.joint_vadr])]
+        parts += [
+            ("muscle_length", s.muscle_length),
+            ("muscle_velocity", 0.1 * s.muscle_velocity),
+            ("muscle_force", 1e-3 * s.muscle_force),
+            ("muscle_activation", s.act),
+        ]
         frames = self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0)
         fut = self._anchored(self.ref.at(frames, self.clip.unsqueeze(1)))  # (N, K)
         ref_root_local = to_frame(heading, fut.root_pos - root.unsqueeze(1))
         parts += [
-            fut.rel_site_pos.flatten(1),
-            (fut.rel_site_pos - sim_rel.unsqueeze(1)).flatten(1),
-            ref_root_local.flatten(1),
-            fut.qpos[:, :, self.joint_qadr].flatten(1),
-            self.prev_action,
+            ("ref_site_pos", fut.rel_site_pos.flatten(1)),
+            ("ref_site_error", (fut.rel_site_pos - sim_rel.unsqueeze(1)).flatten(1)),
+            ("ref_root_pos_h", ref_root_local.flatten(1)),
+            ("ref_joint_pos", fut.qpos[:, :, self.joint_qadr].flatten(1)),
+            ("prev_action", self.prev_action),
         ]
         if s.foot_force.shape[1]:
-            parts.append(torch.log1p(s.foot_force.clamp_min(0.0) / 100.0))
-        return torch.cat(parts, dim=1).reshape(n, -1)
+            parts.append(("foot_force", torch.log1p(s.foot_force.clamp_min(0.0) / 100.0)))
+        return parts
 
     def _safe_observe(self, s: SimState, frame: Frame) -> torch.Tensor:
         """Observations with non-finite values zeroed: an unstable environment must not poison the batch."""
-        return torch.nan_to_num(self._observe(s, frame), nan=0.0, posinf=0.0, neginf=0.0)
+        parts = self._observe(s, frame)
+        if self.obs_layout is None:
+            self.obs_layout = ObsLayout.of(parts)
+        return torch.nan_to_num(concat(parts), nan=0.0, posinf=0.0, neginf=0.0)
 
     # --- the reference's place (follow_radius) ---------------------------------------------
     def _anchored(self, ref: ReferenceFrame) -> ReferenceFrame:

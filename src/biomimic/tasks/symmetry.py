@@ -22,6 +22,7 @@ import torch
 
 from biomimic.errors import ConfigError
 from biomimic.motion.kinematics import SCALAR_JOINTS
+from biomimic.tasks.observations import MIRROR_KINDS
 
 
 @dataclass
@@ -144,41 +145,38 @@ class BodyMirror:
 
 
 def task_mirrors(task) -> tuple[Mirror, Mirror]:
-    """(observation mirror, action mirror) for an imitation or gait task on a bilateral free-root
-    body, following the layout of `ImitationTask._observe` block by block."""
+    """(observation mirror, action mirror) for a task on a bilateral free-root body, built term by
+    term from the task's observation layout, each term by its kind (`MIRROR_KINDS`)."""
     body = task.body
     model = body.model
     if not body.free_root:
         raise ConfigError("symmetry maps are built for free-root (walking) bodies")
     sensors = [model.sensor(i).name for i in range(model.nsensor)]
     foot_sensors = [s for s in body.info.foot_sensors if s in sensors]
-    bm = BodyMirror(model, body.info.forward_axis, [n for n, _ in body.info.mimic_sites], foot_sensors)
-    hinge = [j for j in body.joints if int(model.jnt_type[j]) in SCALAR_JOINTS]
-    joints = bm.joints(hinge)
+    site_names = [n for n, _ in body.info.mimic_sites]
+    bm = BodyMirror(model, body.info.forward_axis, site_names, foot_sensors)
+    joints = bm.joints([j for j in body.joints if int(model.jnt_type[j]) in SCALAR_JOINTS])
     muscles = swap(body.muscle_names)
-    K = len(task.cfg.future_steps)
-    parts = [
-        Mirror.of([0], [1.0]),  # pelvis height
-        bm.vectors(1),  # gravity in the root frame
-        bm.vectors(1, "heading"),  # root linear velocity
-        bm.vectors(1, pseudo=True),  # root angular velocity, root frame
-        joints,
-        joints,
-        muscles.repeat(4),  # length, velocity, force, activation
-        bm.sites().repeat(K),
-        bm.sites().repeat(K),
-        bm.vectors(K, "heading"),  # reference root, relative
-        joints.repeat(K),
-        muscles,  # previous action
-    ]
-    if len(foot_sensors):
-        parts.append(swap(foot_sensors))
-    if getattr(task, "recipe", None) == "tracking":
-        parts.append(Mirror.of([0, 1], [-1.0, -1.0]))  # the mirrored walk is half a cycle on
-    obs = Mirror.concat(parts)
-    if len(obs) != task.obs_dim:
-        raise ConfigError(
-            f"the symmetry loss has a mirror map for {len(obs)} observations, this task has {task.obs_dim} "
-            "(the 'thesis' recipe's layout has none yet: use --ppo.symmetry-coef 0)"
-        )
-    return obs, muscles
+    by_kind = {
+        "scalar": lambda n: Mirror.of(np.arange(n), np.ones(n)),
+        "vectors": lambda n: bm.vectors(n // 3),
+        "heading_vectors": lambda n: bm.vectors(n // 3, "heading"),
+        "pseudo_vectors": lambda n: bm.vectors(n // 3, pseudo=True),
+        "joints": lambda n: joints.repeat(n // len(joints)),
+        "muscles": lambda n: muscles.repeat(n // len(muscles)),
+        "sites": lambda n: bm.sites().repeat(n // (3 * len(site_names))),
+        "foot_sensors": lambda n: swap(foot_sensors),
+        "half_cycle": lambda n: Mirror.of([0, 1], [-1.0, -1.0]),
+    }
+    parts = []
+    for name, size in task.obs_layout.terms:
+        if name not in MIRROR_KINDS:
+            raise ConfigError(
+                f"observation term {name!r} has no mirror map (the 'thesis' recipe's terms have none yet: "
+                "use --ppo.symmetry-coef 0)"
+            )
+        mirror = by_kind[MIRROR_KINDS[name]](size)
+        if len(mirror) != size:
+            raise ConfigError(f"the mirror map of observation term {name!r} covers {len(mirror)} of its {size} columns")
+        parts.append(mirror)
+    return Mirror.concat(parts), muscles
