@@ -1,7 +1,7 @@
 """The gait task's two recipes: observations, reward terms and the fall termination."""
 
+import dataclasses
 import math
-from types import SimpleNamespace
 
 import pytest
 import torch
@@ -62,13 +62,13 @@ def test_on_the_reference_the_goal_is_met_and_feet_do_not_cross(recipe):
     n = int(task.ref.lengths[0])
     frames = torch.arange(n)
     ref = task.ref.at(frames)
-    frame = task._frame(ref.qpos, ref.site_pos)
-    goal = task._velocity_goal(SimpleNamespace(qvel=ref.qvel), frame, ref)
+    frame = task._frame(ref.root_quat, ref.site_pos)
+    goal = task._velocity_goal(ref, frame, ref)
     assert goal.mean() > 0.8  # not 1: the goal wants no sideways speed, and the pelvis sways
     assert not task._feet_crossed(frame).any()
     walking_sideways = ref.qvel.clone()
     walking_sideways[:, :2] = ref.qvel[:, :2].flip(1)  # swap world x and y: forward becomes sideways
-    assert task._velocity_goal(SimpleNamespace(qvel=walking_sideways), frame, ref).mean() < 0.1
+    assert task._velocity_goal(dataclasses.replace(ref, qvel=walking_sideways), frame, ref).mean() < 0.1
 
 
 def test_effort_costs_the_mean_squared_activation():

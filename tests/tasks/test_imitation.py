@@ -133,10 +133,10 @@ def test_follow_radius_pulls_the_reference_along_with_a_lagging_body():
         sites = ref.site_pos.clone()
         sites[:, :, :2] += lag[:, None, :]
         followed = task._follow(SimpleNamespace(site_pos=sites), ref)
-        gap = (sites[:, 0, :2] - followed.root_pos[:, :2]).norm(dim=1)
+        gap = (sites[:, 0, :2] - followed.root_site_pos[:, :2]).norm(dim=1)
         if radius:
             torch.testing.assert_close(gap, torch.tensor([0.0, 0.1, 0.2]))
-            shift = followed.root_pos - ref.root_pos
+            shift = followed.root_site_pos - ref.root_site_pos
             torch.testing.assert_close(followed.qpos[:, :3] - ref.qpos[:, :3], shift)
             torch.testing.assert_close(followed.site_pos - ref.site_pos, shift[:, None, :].expand_as(ref.site_pos))
             assert (shift[:, 2] == 0).all() and (followed.rel_site_pos == ref.rel_site_pos).all()

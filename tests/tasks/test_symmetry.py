@@ -37,8 +37,8 @@ def test_a_mirrored_pose_observes_as_the_mirrored_observation():
     qvel[1, :3] = torch.tensor(bm.M, dtype=torch.float32) @ qvel[0, :3]  # world velocity reflected
     qvel[1, 3:6] = torch.tensor(bm.pseudo_sign, dtype=torch.float32) * qvel[0, 3:6]  # body-frame spin
     task.sim.reset(torch.arange(2), qpos, qvel)
-    s = task.sim.state()
-    obs = concat(task._observe(s, task._frame(s.qpos, s.site_pos)))
+    s = task.sim.state().entity(task.entity)
+    obs = concat(task._observe(s, task._sim_frame(s)))
     obs_m, _ = task_mirrors(task)
     mirrored = obs_m(obs[:1])[0]
     cols = task.obs_layout.slices()
@@ -51,7 +51,7 @@ def test_a_mirrored_pose_observes_as_the_mirrored_observation():
     forces = cols["muscle_force"]
     torch.testing.assert_close(obs[1, forces], mirrored[forces], atol=2e-3, rtol=0.1)
     # Site positions of the mirrored pose are the mirrored site positions.
-    rel = task._frame(s.qpos, s.site_pos).rel_sites
+    rel = task._sim_frame(s).rel_sites
     torch.testing.assert_close(rel[1], (rel[0] * torch.tensor(bm.heading_sign, dtype=torch.float32))[
         [[n for n, _ in body.info.mimic_sites].index(partner(n)) for n, _ in body.info.mimic_sites]
     ], atol=2e-3, rtol=1e-3)  # fmt: skip

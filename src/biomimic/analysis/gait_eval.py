@@ -135,7 +135,7 @@ def rollout(
     for _ in tqdm(range(steps), desc=f"gait {terrain}", disable=not progress):
         obs, _, terminated, _, _ = task.step(ppo.act_deterministic(obs))
         s = task.sim.state()
-        fell = s.qpos[:, 2] < fall_height
+        fell = s.entity(task.entity).root_height < fall_height
         alive &= ~(fell | terminated)
         ff = s.foot_force
         rec["qpos"].append(s.qpos.numpy().copy())

@@ -66,8 +66,9 @@ def _frame(task, renderer, sim_data, ref_data, camera, option, perturb, ghost_of
     mujoco.mj_forward(model, sim_data)
     ref_data.qpos[:] = task.ref.at(task.start + task.t).qpos[0].numpy()
     if task.free_root:
-        ref_data.qpos[1] += ghost_offset
-        camera.lookat[:] = sim_data.qpos[:3] + np.array([0.0, ghost_offset / 2, -0.2])
+        r = task.entity.root_q
+        ref_data.qpos[r + 1] += ghost_offset
+        camera.lookat[:] = sim_data.qpos[r : r + 3] + np.array([0.0, ghost_offset / 2, -0.2])
     mujoco.mj_kinematics(model, ref_data)
     renderer.update_scene(sim_data, camera=camera)
     scene = renderer.scene

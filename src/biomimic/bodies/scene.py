@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from biomimic.bodies.entity import EntityIndex
 from biomimic.bodies.registry import (
     BodyInfo,
     add_mimic_sites,
@@ -19,6 +20,7 @@ from biomimic.bodies.registry import (
     independent_joints,
     muscle_ids,
 )
+from biomimic.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -159,6 +161,7 @@ class Body:
         self.dof = degrees_of_freedom(m)
         self.mass = float(m.body_subtreemass[0])
         self.control_substeps = max(1, round(0.01 / m.opt.timestep))
+        self.entity = EntityIndex.of(m, self.name, "", self.info).in_simulator(0, 0)  # the scene's one entity
 
     @property
     def joint_names(self) -> list[str]:
@@ -196,6 +199,63 @@ def build_spec(name: str, floor: Floor | None = None) -> mujoco.MjSpec:
 def load_body(name: str, floor: Floor | None = None) -> Body:
     """Build and compile a body in its scene (cached: compiling the full body takes a second)."""
     return Body(info=body_info(name), model=compile_spec(build_spec(name, floor)))
+
+
+@dataclass
+class Scene:
+    """A compiled world of named entities (e.g. a supporter and a recipient), each with its
+    index; the simulator tracks every entity's mimic sites and foot sensors, entity by entity."""
+
+    model: mujoco.MjModel
+    entities: dict[str, EntityIndex]
+
+    @property
+    def site_ids(self) -> np.ndarray:
+        return np.concatenate([e.site_ids for e in self.entities.values()])
+
+    @property
+    def foot_sensor_adr(self) -> np.ndarray:
+        return np.concatenate([e.foot_sensor_adr for e in self.entities.values()])
+
+    @property
+    def control_substeps(self) -> int:
+        return max(1, round(0.01 / self.model.opt.timestep))
+
+
+_OPTIONS = ("timestep", "integrator", "iterations", "ls_iterations", "solver", "cone", "jacobian", "tolerance")
+
+
+def build_scene(
+    entities: dict[str, str], floor: Floor | None = None, positions: dict[str, tuple[float, float, float]] | None = None
+) -> Scene:
+    """Registered bodies attached under `<name>/` prefixes (placed at `positions`, default the
+    origin) in one world with a floor. The physics options are the first body's; bodies with
+    another time step cannot share a world."""
+    if not entities:
+        raise ConfigError("a scene needs at least one entity")
+    spec = mujoco.MjSpec()
+    infos = {name: body_info(body) for name, body in entities.items()}
+    for k, (name, info) in enumerate(infos.items()):
+        if "/" in name or not name:
+            raise ConfigError(f"entity names are plain words (they become the prefix '<name>/'), got {name!r}")
+        child = info.build()
+        add_mimic_sites(child, info)
+        if k == 0:
+            for option in _OPTIONS:
+                setattr(spec.option, option, getattr(child.option, option))
+        elif child.option.timestep != spec.option.timestep:
+            step, scene_step = child.option.timestep, spec.option.timestep
+            raise ConfigError(f"entity {name!r} steps at {step} s, the scene at {scene_step} s")
+        frame = spec.worldbody.add_frame(pos=list((positions or {}).get(name, (0.0, 0.0, 0.0))))
+        spec.attach(child, prefix=f"{name}/", frame=frame)
+    _add_environment(spec, floor or Floor())
+    model = compile_spec(spec)
+    indices, site, foot = {}, 0, 0
+    for name, info in infos.items():
+        index = EntityIndex.of(model, name, f"{name}/", info).in_simulator(site, foot)
+        site, foot = site + len(index.site_ids), foot + len(index.foot_sensor_adr)
+        indices[name] = index
+    return Scene(model, indices)
 
 
 def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+import numpy as np
 import torch
 
 
@@ -29,6 +30,89 @@ class SimState:
     muscle_velocity: torch.Tensor  # (N, nu)
     muscle_force: torch.Tensor  # (N, nu)
     actuator_torque: torch.Tensor  # (N, nv) generalized force of the muscles (joint torques, N m)
+
+
+    def entity(self, index: EntityLayout) -> EntityState:
+        """One entity's part of the state (views where its columns are contiguous)."""
+        q, v = self.qpos[:, index.qpos], self.qvel[:, index.qvel]
+        return EntityState(
+            qpos=q,
+            qvel=v,
+            act=self.act[:, index.act],
+            site_pos=self.site_pos[:, index.site_rows],
+            site_mat=self.site_mat[:, index.site_rows],
+            site_vel=self.site_vel[:, index.site_rows],
+            foot_force=self.foot_force[:, index.foot_rows],
+            muscle_length=self.muscle_length[:, index.actuators],
+            muscle_velocity=self.muscle_velocity[:, index.actuators],
+            muscle_force=self.muscle_force[:, index.actuators],
+            actuator_torque=self.actuator_torque[:, index.qvel],
+            root_q=index.root_q,
+            root_v=index.root_v,
+        )
+
+
+class EntityLayout(Protocol):
+    """Where an entity's columns sit in the simulator's arrays (`bodies.entity.EntityIndex`)."""
+
+    qpos: slice | np.ndarray
+    qvel: slice | np.ndarray
+    act: slice | np.ndarray
+    actuators: slice | np.ndarray
+    site_rows: slice
+    foot_rows: slice
+    root_q: int | None
+    root_v: int | None
+
+
+class RootViews:
+    """The free root's columns of a state in one body's layout (`qpos`, `qvel` with leading
+    batch dims; `root_q`, `root_v` its addresses): position, quaternion (w, x, y, z), linear
+    velocity (world frame) and angular velocity (root frame), as MuJoCo's free joint has them."""
+
+    qpos: torch.Tensor
+    qvel: torch.Tensor
+    root_q: int | None
+    root_v: int | None
+
+    @property
+    def root_pos(self) -> torch.Tensor:
+        return self.qpos[..., self.root_q : self.root_q + 3]
+
+    @property
+    def root_quat(self) -> torch.Tensor:
+        return self.qpos[..., self.root_q + 3 : self.root_q + 7]
+
+    @property
+    def root_height(self) -> torch.Tensor:
+        return self.qpos[..., self.root_q + 2]
+
+    @property
+    def root_lin_vel(self) -> torch.Tensor:
+        return self.qvel[..., self.root_v : self.root_v + 3]
+
+    @property
+    def root_ang_vel(self) -> torch.Tensor:
+        return self.qvel[..., self.root_v + 3 : self.root_v + 6]
+
+
+@dataclass
+class EntityState(RootViews):
+    """One entity's state, in its own body's layout (the columns of its Motions)."""
+
+    qpos: torch.Tensor  # (N, entity nq)
+    qvel: torch.Tensor  # (N, entity nv)
+    act: torch.Tensor
+    site_pos: torch.Tensor  # (N, S, 3) its mimic sites
+    site_mat: torch.Tensor
+    site_vel: torch.Tensor
+    foot_force: torch.Tensor  # (N, F)
+    muscle_length: torch.Tensor
+    muscle_velocity: torch.Tensor
+    muscle_force: torch.Tensor
+    actuator_torque: torch.Tensor  # (N, entity nv)
+    root_q: int | None  # free root: position at root_q..+3, quaternion (w, x, y, z) after it
+    root_v: int | None  # free root: linear velocity (world) at root_v..+3, angular (local) after it
 
 
 class Simulator(Protocol):

@@ -21,7 +21,7 @@ from __future__ import annotations
 import torch
 
 from biomimic.errors import ConfigError
-from biomimic.sim import SimState
+from biomimic.sim.base import EntityState
 from biomimic.tasks.geometry import to_frame
 from biomimic.tasks.imitation import Frame, ImitationConfig, ImitationTask
 from biomimic.tasks.reference import ReferenceFrame
@@ -65,10 +65,13 @@ class GaitTask(ImitationTask):
 
     def _setup(self) -> None:
         """Indices and constants, once the body and reference exist."""
-        model = self.body.model
-        joints = [model.joint(n) for n in THESIS_JOINTS]
-        self.thesis_qadr = torch.as_tensor([int(j.qposadr[0]) for j in joints], device=self.device)
-        self.thesis_vadr = torch.as_tensor([int(j.dofadr[0]) for j in joints], device=self.device)
+        names = self.entity.joint_names
+        missing = [n for n in THESIS_JOINTS if n not in names]
+        if missing:
+            raise ConfigError(f"the gait task needs the joints {missing}, which body {self.cfg.body!r} lacks")
+        cols = [names.index(n) for n in THESIS_JOINTS]
+        self.thesis_qadr = torch.as_tensor(self.entity.joint_q[cols], device=self.device)
+        self.thesis_vadr = torch.as_tensor(self.entity.joint_v[cols], device=self.device)
         self.knee_cols = torch.as_tensor([THESIS_JOINTS.index(f"knee_angle_{s}") for s in "rl"], device=self.device)
         # THESIS_JOINTS lists the four joints of the right side, then of the left.
         self.angle_factors = torch.tensor(self.cfg.gait.angle_joint_weights, device=self.device).repeat(2)
@@ -84,7 +87,7 @@ class GaitTask(ImitationTask):
         return super().reset(starts)
 
     # --- observations ----------------------------------------------------------------------
-    def _observe(self, s: SimState, frame: Frame) -> list[tuple[str, torch.Tensor]]:
+    def _observe(self, s: EntityState, frame: Frame) -> list[tuple[str, torch.Tensor]]:
         phase_frame = self.start + self.t
         length = self.ref.lengths[self.clip]
         phase = 2 * torch.pi * torch.remainder(phase_frame, length).float() / length.float()
@@ -92,16 +95,16 @@ class GaitTask(ImitationTask):
         if self.recipe == "tracking":
             return [*super()._observe(s, frame), ("gait_phase", cycle)]
         heading = frame.heading
-        root_vel = to_frame(heading, s.qvel[:, :3])
+        root_vel = to_frame(heading, s.root_lin_vel)
         prev = self._prev_root_vel if self._prev_root_vel is not None else root_vel
         self._prev_root_vel = root_vel
         ref = self.ref.at(phase_frame, self.clip)
-        rel_vel = to_frame(heading, s.site_vel - s.qvel[:, None, :3])
+        rel_vel = to_frame(heading, s.site_vel - s.root_lin_vel[:, None])
         return [
-            ("root_height", s.qpos[:, 2:3]),
+            ("root_height", s.root_height.unsqueeze(1)),
             ("gravity_b", -frame.root_mat[:, 2, :]),
             ("root_lin_vel_h", root_vel),
-            ("root_ang_vel_b", s.qvel[:, 3:6]),
+            ("root_ang_vel_b", s.root_ang_vel),
             ("root_lin_acc_h", (root_vel - prev) / self.dt),  # pelvis acceleration
             ("joint_pos", s.qpos[:, self.joint_qadr]),
             ("joint_vel", 0.1 * s.qvel[:, self.joint_vadr]),
@@ -109,18 +112,18 @@ class GaitTask(ImitationTask):
             ("site_vel", 0.1 * rel_vel.flatten(1)),
             ("ref_gait_angles", ref.qpos[:, self.thesis_qadr]),
             ("ref_gait_angle_vel", 0.1 * ref.qvel[:, self.thesis_vadr]),
-            ("ref_pelvis_orientation_error", quat_error(s.qpos[:, 3:7], ref.qpos[:, 3:7])),
+            ("ref_pelvis_orientation_error", quat_error(s.root_quat, ref.root_quat)),
         ]
 
     # --- reward and termination ------------------------------------------------------------
-    def _velocity_goal(self, s: SimState, frame: Frame, ref: ReferenceFrame) -> torch.Tensor:
-        v = to_frame(frame.heading, s.qvel[:, :3])
-        v_ref = to_frame(frame.heading, ref.qvel[:, :3])
+    def _velocity_goal(self, s: EntityState, frame: Frame, ref: ReferenceFrame) -> torch.Tensor:
+        v = to_frame(frame.heading, s.root_lin_vel)
+        v_ref = to_frame(frame.heading, ref.root_lin_vel)
         forward_err = (v - v_ref) @ self.heading_forward
         sideways = v @ self.heading_left
         return torch.exp(-8.0 * (forward_err.square() + sideways.square()))
 
-    def _angle_error(self, s: SimState, ref: ReferenceFrame) -> torch.Tensor:
+    def _angle_error(self, s: EntityState, ref: ReferenceFrame) -> torch.Tensor:
         """(N, 8) error of the thesis' gait joint angles (both recipes score them)."""
         return s.qpos[:, self.thesis_qadr] - ref.qpos[:, self.thesis_qadr]
 
@@ -145,8 +148,8 @@ class GaitTask(ImitationTask):
             return total, terms
         pos_err = self._angle_error(s, ref)
         vel_err = s.qvel[:, self.thesis_vadr] - ref.qvel[:, self.thesis_vadr]
-        pelvis_err = quat_error(s.qpos[:, 3:7], ref.qpos[:, 3:7])
-        pelvis_vel_err = s.qvel[:, 3:6] - ref.qvel[:, 3:6]
+        pelvis_err = quat_error(s.root_quat, ref.root_quat)
+        pelvis_vel_err = s.root_ang_vel - ref.root_ang_vel
         pos = pos_err.square().sum(1) + pelvis_err.square().sum(1)
         vel = vel_err.square().sum(1) + pelvis_vel_err.square().sum(1)
         imitation = 0.75 * torch.exp(-2.0 * pos) + 0.25 * torch.exp(-0.1 * vel)
@@ -156,8 +159,8 @@ class GaitTask(ImitationTask):
         total = cross * (0.4 * goal + 0.6 * imitation)
         return total, {"goal": goal, "imitation": imitation, "feet_crossed": (cross < 1).float()}
 
-    def _failed(self, s: SimState, site_dev: torch.Tensor, root_dev: torch.Tensor) -> torch.Tensor:
-        fell = s.qpos[:, 2] < self.fall_height
+    def _failed(self, s: EntityState, site_dev: torch.Tensor, root_dev: torch.Tensor) -> torch.Tensor:
+        fell = s.root_height < self.fall_height
         if self.recipe == "thesis":
             return fell
         return fell | super()._failed(s, site_dev, root_dev)

@@ -22,7 +22,8 @@ from biomimic.bodies import Body, load_body
 from biomimic.bodies.scene import Floor, RoughTerrain, ground_variant
 from biomimic.errors import ConfigError
 from biomimic.motion.library import load_motions
-from biomimic.sim import MujocoCPUSimulator, SimState, Simulator
+from biomimic.sim import MujocoCPUSimulator, Simulator
+from biomimic.sim.base import EntityState
 from biomimic.tasks.geometry import heading_rotation, quat_to_mat, rotation_angle, to_frame
 from biomimic.tasks.observations import ObsLayout, concat
 from biomimic.tasks.reference import ReferenceFrame, ReferenceTrajectory
@@ -166,13 +167,13 @@ class ImitationTask:
             self.body.mimic_site_ids,
             self.dt,
             self.device,
-            relative=lambda q, p: self._frame(q, p).rel_sites,
+            relative=lambda root_quat, p: self._frame(root_quat, p).rel_sites,
         )
-        hinge = [j for j in self.body.joints if model.jnt_type[j] in (2, 3)]  # slide, hinge
-        self.joint_qadr = torch.as_tensor(model.jnt_qposadr[hinge], device=self.device)
-        self.joint_vadr = torch.as_tensor(model.jnt_dofadr[hinge], device=self.device)
+        self.entity = self.body.entity  # the one body of this scene
+        self.joint_qadr = torch.as_tensor(self.entity.joint_q, device=self.device)  # independent hinges/slides
+        self.joint_vadr = torch.as_tensor(self.entity.joint_v, device=self.device)
         self.future = torch.as_tensor(cfg.future_steps, device=self.device)
-        self.act_dim = model.nu
+        self.act_dim = self.entity.num_actuators
         self.generator = torch.Generator(device="cpu").manual_seed(cfg.seed)
         if cfg.start_segments < 1:
             raise ConfigError(f"start_segments must be at least 1, got {cfg.start_segments}")
@@ -210,14 +211,15 @@ class ImitationTask:
         """Hook for subclasses: runs once the body, simulator and reference exist, before the first reset."""
 
     # --- frames ---------------------------------------------------------------------------
-    def _frame(self, qpos: torch.Tensor, site_pos: torch.Tensor) -> Frame:
-        """Root position and orientation, world-to-heading rotation and site positions relative
-        to the root in that heading frame, for a batch of poses (sim or reference)."""
-        n = qpos.shape[0]
-        if not self.free_root:
+    def _frame(self, root_quat: torch.Tensor | None, site_pos: torch.Tensor) -> Frame:
+        """Root position (its tracked site) and orientation, world-to-heading rotation and site
+        positions relative to the root in that heading frame, for a batch of poses (sim or
+        reference); `root_quat` is None for a body fixed to the world."""
+        n = site_pos.shape[0]
+        if root_quat is None:
             eye = torch.eye(3, device=self.device).expand(n, 3, 3)
             return Frame(torch.zeros(n, 3, device=self.device), eye, eye, site_pos)
-        root, root_mat = site_pos[:, 0], quat_to_mat(qpos[:, 3:7])
+        root, root_mat = site_pos[:, 0], quat_to_mat(root_quat)
         heading = heading_rotation(root_mat, self.forward_axis)
         return Frame(root, root_mat, heading, to_frame(heading, site_pos - root.unsqueeze(1)))
 
@@ -274,21 +276,27 @@ class ImitationTask:
             if starts.shape != (self.num_envs,) or starts.min() < 0 or starts.max() >= length:
                 raise ConfigError(f"starts must be {self.num_envs} frames in [0, {length}), got {starts.tolist()}")
         self._reset_envs(torch.arange(self.num_envs, device=self.device), starts)
-        s = self.sim.state()
-        return self._safe_observe(s, self._frame(s.qpos, s.site_pos))
+        e = self._entity_state()
+        return self._safe_observe(e, self._sim_frame(e))
+
+    def _entity_state(self) -> EntityState:
+        return self.sim.state().entity(self.entity)
+
+    def _sim_frame(self, e: EntityState) -> Frame:
+        return self._frame(e.root_quat if self.free_root else None, e.site_pos)
 
     # --- observation ----------------------------------------------------------------------
-    def _observe(self, s: SimState, frame: Frame) -> list[tuple[str, torch.Tensor]]:
+    def _observe(self, s: EntityState, frame: Frame) -> list[tuple[str, torch.Tensor]]:
         """The observation's named terms, in order (`tasks/observations.py`)."""
         root, heading, sim_rel = frame.root, frame.heading, frame.rel_sites
         parts = []
         if self.free_root:
             gravity = -frame.root_mat[:, 2, :]  # world -z in the root frame: the third row of R, negated
             parts += [
-                ("root_height", s.qpos[:, 2:3]),
+                ("root_height", s.root_height.unsqueeze(1)),
                 ("gravity_b", gravity),
-                ("root_lin_vel_h", to_frame(heading, s.qvel[:, :3])),
-                ("root_ang_vel_b", s.qvel[:, 3:6]),
+                ("root_lin_vel_h", to_frame(heading, s.root_lin_vel)),
+                ("root_ang_vel_b", s.root_ang_vel),
             ]
         parts += [("joint_pos", s.qpos[:, self.joint_qadr]), ("joint_vel", 0.1 * s.qvel[:, self.joint_vadr])]
         parts += [
@@ -299,7 +307,7 @@ class ImitationTask:
         ]
         frames = self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0)
         fut = self._anchored(self.ref.at(frames, self.clip.unsqueeze(1)))  # (N, K)
-        ref_root_local = to_frame(heading, fut.root_pos - root.unsqueeze(1))
+        ref_root_local = to_frame(heading, fut.root_site_pos - root.unsqueeze(1))
         parts += [
             ("ref_site_pos", fut.rel_site_pos.flatten(1)),
             ("ref_site_error", (fut.rel_site_pos - sim_rel.unsqueeze(1)).flatten(1)),
@@ -311,7 +319,7 @@ class ImitationTask:
             parts.append(("foot_force", torch.log1p(s.foot_force.clamp_min(0.0) / 100.0)))
         return parts
 
-    def _safe_observe(self, s: SimState, frame: Frame) -> torch.Tensor:
+    def _safe_observe(self, s: EntityState, frame: Frame) -> torch.Tensor:
         """Observations with non-finite values zeroed: an unstable environment must not poison the batch."""
         parts = self._observe(s, frame)
         if self.obs_layout is None:
@@ -323,50 +331,50 @@ class ImitationTask:
         """The reference shifted by each environment's anchor (leading dims (N, ...))."""
         if not self.cfg.follow_radius or not self.free_root:
             return ref
-        shift = self.anchor.view(self.num_envs, *([1] * (ref.root_pos.dim() - 2)), 3)
+        shift = self.anchor.view(self.num_envs, *([1] * (ref.root_site_pos.dim() - 2)), 3)
         qpos = ref.qpos.clone()
-        qpos[..., :3] += shift
+        qpos[..., ref.root_q : ref.root_q + 3] += shift
         return dataclasses.replace(
-            ref, qpos=qpos, root_pos=ref.root_pos + shift, site_pos=ref.site_pos + shift.unsqueeze(-2)
+            ref, qpos=qpos, root_site_pos=ref.root_site_pos + shift, site_pos=ref.site_pos + shift.unsqueeze(-2)
         )
 
-    def _follow(self, s: SimState, ref: ReferenceFrame) -> ReferenceFrame:
+    def _follow(self, s: EntityState, ref: ReferenceFrame) -> ReferenceFrame:
         """Move the anchors so no pelvis is further than follow_radius from its reference's
         (horizontally), and return the reference where it now is."""
         radius = self.cfg.follow_radius
         if radius and self.free_root:
-            gap = s.site_pos[:, 0, :2] - (ref.root_pos[:, :2] + self.anchor[:, :2])
+            gap = s.site_pos[:, 0, :2] - (ref.root_site_pos[:, :2] + self.anchor[:, :2])
             dist = gap.norm(dim=1, keepdim=True)
             self.anchor[:, :2] += gap * (dist - radius).clamp_min(0.0) / dist.clamp_min(1e-9)
         return self._anchored(ref)
 
     # --- reward and termination -----------------------------------------------------------
     def _errors(
-        self, s: SimState, frame: Frame, ref: ReferenceFrame
+        self, s: EntityState, frame: Frame, ref: ReferenceFrame
     ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]:
         sim_rel = frame.rel_sites
         sim_rel_vel = (sim_rel - self.prev_rel) / self.dt
         self.prev_rel = sim_rel
-        zero = torch.zeros_like(s.qpos[:, 0])
+        zero = torch.zeros(self.num_envs, device=self.device)
         errors = {
             "qpos": mean_sq(s.qpos[:, self.joint_qadr], ref.qpos[:, self.joint_qadr]),
             "qvel": mean_sq(s.qvel[:, self.joint_vadr], ref.qvel[:, self.joint_vadr]),
-            "root_pos": (s.qpos[:, :3] - ref.qpos[:, :3]).square().sum(1) if self.free_root else zero,
-            "root_vel": (s.qvel[:, :3] - ref.qvel[:, :3]).square().sum(1) if self.free_root else zero,
+            "root_pos": (s.root_pos - ref.root_pos).square().sum(1) if self.free_root else zero,
+            "root_vel": (s.root_lin_vel - ref.root_lin_vel).square().sum(1) if self.free_root else zero,
             "site_pos": mean_sq_norm(sim_rel, ref.rel_site_pos),
             "site_ori": rotation_angle(s.site_mat, ref.site_mat).square().mean(1),
             "site_vel": mean_sq_norm(sim_rel_vel, ref.rel_site_vel),
         }
         site_dev = (sim_rel - ref.rel_site_pos).norm(dim=-1).mean(1)
-        root_dev = (s.site_pos[:, 0] - ref.root_pos).norm(dim=-1) if self.free_root else zero
+        root_dev = (s.site_pos[:, 0] - ref.root_site_pos).norm(dim=-1) if self.free_root else zero
         return errors, site_dev, root_dev
 
     def _reward(
-        self, s: SimState, frame: Frame, ref: ReferenceFrame, errors: dict[str, torch.Tensor]
+        self, s: EntityState, frame: Frame, ref: ReferenceFrame, errors: dict[str, torch.Tensor]
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         return tracking_reward(errors, self.cfg.weights, self.cfg.scales)
 
-    def _failed(self, s: SimState, site_dev: torch.Tensor, root_dev: torch.Tensor) -> torch.Tensor:
+    def _failed(self, s: EntityState, site_dev: torch.Tensor, root_dev: torch.Tensor) -> torch.Tensor:
         return (site_dev > self.cfg.site_deviation_threshold) | (root_dev > self.cfg.root_deviation_threshold)
 
     # --- step -----------------------------------------------------------------------------
@@ -375,8 +383,8 @@ class ImitationTask:
         unstable = self.sim.step(ctrl)
         self.prev_action = ctrl
         self.t += 1
-        s = self.sim.state()
-        frame = self._frame(s.qpos, s.site_pos)
+        s = self._entity_state()
+        frame = self._sim_frame(s)
         ref = self._follow(s, self.ref.at(self.start + self.t, self.clip))
         errors, site_dev, root_dev = self._errors(s, frame, ref)
         reward, terms = self._reward(s, frame, ref, errors)
@@ -412,7 +420,7 @@ class ImitationTask:
         self.sampler.update(self._start_segment(self.clip[ids], self.start[ids]), terminated[ids])
         if len(ids):
             self._reset_envs(ids)
-            s = self.sim.state()
-            frame = self._frame(s.qpos, s.site_pos)
+            s = self._entity_state()
+            frame = self._sim_frame(s)
         obs = self._safe_observe(s, frame)
         return obs, reward, terminated, truncated, info

@@ -9,13 +9,14 @@ import mujoco
 import numpy as np
 import torch
 
-from biomimic.bodies.registry import has_free_root
+from biomimic.bodies.entity import free_root
 from biomimic.motion.kinematics import site_poses
 from biomimic.motion.motion import Motion
+from biomimic.sim.base import RootViews
 
 
 @dataclass
-class ReferenceFrame:
+class ReferenceFrame(RootViews):
     """Reference values for a batch of (environment, frame) lookups; leading dims as the index."""
 
     qpos: torch.Tensor
@@ -24,7 +25,9 @@ class ReferenceFrame:
     site_mat: torch.Tensor
     rel_site_pos: torch.Tensor  # relative to the root, in the reference's heading frame
     rel_site_vel: torch.Tensor
-    root_pos: torch.Tensor
+    root_site_pos: torch.Tensor  # the root's tracked site (the first mimic site)
+    root_q: int | None = None
+    root_v: int | None = None
 
 
 class ReferenceTrajectory:
@@ -43,15 +46,17 @@ class ReferenceTrajectory:
         site_ids: np.ndarray,
         control_dt: float,
         device: torch.device,
-        relative: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+        relative: Callable[[torch.Tensor | None, torch.Tensor], torch.Tensor],
     ):
-        """`relative(qpos, site_pos)` gives site positions relative to the root in its heading
+        """`relative(root_quat, site_pos)` gives site positions relative to the root in its heading
         frame; it is applied to every frame once here, so lookups are plain indexing."""
         motions = [motions] if isinstance(motions, Motion) else list(motions)
         if not motions:
             raise ValueError("a reference needs at least one motion")
         as_t = lambda a: torch.as_tensor(a, dtype=torch.float32, device=device)  # noqa: E731
-        self.free_root = has_free_root(model)
+        root = free_root(model, list(range(model.njnt)))
+        self.free_root = root is not None
+        self.root_q, self.root_v = root if root is not None else (None, None)
         rows, lengths, cyclic, offsets = [], [], [], []
         for motion in motions:
             motion.check_body(model)
@@ -73,7 +78,7 @@ class ReferenceTrajectory:
         thresholds are fractions of."""
         clip = torch.repeat_interleave(torch.arange(len(self.lengths), device=self.lengths.device), self.lengths)
         local = torch.arange(len(clip), device=clip.device) - self.first[clip]
-        return float(self.at(local, clip).qpos[:, 2].mean())
+        return float(self.at(local, clip).root_height.mean())
 
     # Single-clip views, for code that tracks one motion.
     @property
@@ -88,12 +93,13 @@ class ReferenceTrajectory:
         pos, mat = site_poses(model, m.qpos, site_ids)
         qpos, qvel = as_t(m.qpos), as_t(m.qvel)
         site_pos, site_mat = as_t(pos), as_t(mat)
-        rel_site_pos = relative(qpos, site_pos)
+        root_quat = qpos[:, self.root_q + 3 : self.root_q + 7] if self.free_root else None
+        rel_site_pos = relative(root_quat, site_pos)
         # Velocity of the relative positions, by backward differences (wrapping if cyclic).
         prev = torch.roll(rel_site_pos, 1, dims=0)
         if not m.cyclic:
             prev[0] = rel_site_pos[0]
-        root_pos = site_pos[:, 0] if self.free_root else torch.zeros(m.num_frames, 3, device=qpos.device)
+        root_site_pos = site_pos[:, 0] if self.free_root else torch.zeros(m.num_frames, 3, device=qpos.device)
         # One packed row per frame, so that a lookup is a single gather (this runs every step).
         return {
             "qpos": qpos,
@@ -102,7 +108,7 @@ class ReferenceTrajectory:
             "site_mat": site_mat,
             "rel_site_pos": rel_site_pos,
             "rel_site_vel": (rel_site_pos - prev) / control_dt,
-            "root_pos": root_pos,
+            "root_site_pos": root_site_pos,
         }
 
     def at(self, frame: torch.Tensor, clip: torch.Tensor | None = None) -> ReferenceFrame:
@@ -120,7 +126,8 @@ class ReferenceTrajectory:
         if self.free_root and bool(self.cyclic_clips.any()):
             laps = torch.where(cyclic, torch.div(frame, length, rounding_mode="floor"), torch.zeros_like(frame))
             shift = laps.unsqueeze(-1) * self.loop_offsets[clip]
-            out["qpos"] = torch.cat([out["qpos"][..., :3] + shift, out["qpos"][..., 3:]], dim=-1)
+            q, r = out["qpos"], self.root_q
+            out["qpos"] = torch.cat([q[..., :r], q[..., r : r + 3] + shift, q[..., r + 3 :]], dim=-1)
             out["site_pos"] = out["site_pos"] + shift.unsqueeze(-2)
-            out["root_pos"] = out["root_pos"] + shift
-        return ReferenceFrame(**out)
+            out["root_site_pos"] = out["root_site_pos"] + shift
+        return ReferenceFrame(**out, root_q=self.root_q, root_v=self.root_v)
