@@ -71,7 +71,7 @@ class _Env:
         self.gen = torch.Generator().manual_seed(0)
 
     def __call__(self) -> None:
-        self.task.step(torch.rand(self.task.num_envs, self.task.act_dim, generator=self.gen) * 2 - 1)
+        self.task.step({self.task.agent: torch.rand(self.task.num_envs, self.task.act_dim, generator=self.gen) * 2 - 1})
 
 
 class _Train:

@@ -83,8 +83,8 @@ def safe_load(path: Path) -> dict:
         if "Unsupported global" in str(exc) or "weights_only" in str(exc).lower() or "allowlisted" in str(exc):
             reason = "it holds objects other than tensors and numbers, which BioMimic never writes; refused"
         raise CheckpointError(f"{path}: unreadable checkpoint ({reason})") from exc
-    if not isinstance(state, dict) or "ppo" not in state or "global_step" not in state:
-        raise CheckpointError(f"{path}: unreadable checkpoint (not a BioMimic checkpoint: no 'ppo' or 'global_step')")
+    if not isinstance(state, dict) or not ("ppo" in state or "groups" in state) or "global_step" not in state:
+        raise CheckpointError(f"{path}: unreadable checkpoint (not a BioMimic checkpoint: no policy or 'global_step')")
     return state
 
 
@@ -186,11 +186,16 @@ def metrics_path(run_dir: Path) -> Path:
 
 
 def append_metrics(run_dir: Path, row: dict) -> None:
+    """One row; a file begun by another BioMimic version keeps its own columns (a resumed run's
+    rows must line up with its header)."""
     path = metrics_path(run_dir)
-    new = not path.is_file()
+    header = None
+    if path.is_file():
+        with path.open(newline="") as f:
+            header = next(csv.reader(f), None)
     with path.open("a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(row.keys()))
-        if new:
+        writer = csv.DictWriter(f, fieldnames=header or list(row.keys()), extrasaction="ignore", restval="")
+        if not header:
             writer.writeheader()
         writer.writerow(row)
 
@@ -336,12 +341,14 @@ def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
     if len(Path(config.get("init_from", "")).parts) > 1:
         config["init_from"] = Path(config["init_from"]).name  # the run's name, not where it lay
     write_atomic(out / CONFIG, json.dumps(config, indent=2))
-    slim = {
-        "ppo": {k: state["ppo"][k] for k in ("agent", "normalizer", "learning_rate")},
-        **{k: state[k] for k in ("global_step", "iteration", "obs_dim", "act_dim") if k in state},
-        **({"obs_layout": state["obs_layout"]} if "obs_layout" in state else {}),
-        "rng": state["rng"],
-    }
+    policy = ("agent", "normalizer", "learning_rate")  # no optimizer moments
+    slim = {k: state[k] for k in ("global_step", "iteration", "rng", "obs_dim", "act_dim", "obs_layout") if k in state}
+    if "groups" in state:
+        slim["groups"] = {
+            agent: {**group, "ppo": {k: group["ppo"][k] for k in policy}} for agent, group in state["groups"].items()
+        }
+    else:  # a checkpoint from before policy groups
+        slim["ppo"] = {k: state["ppo"][k] for k in policy}
     with atomic_open(out / "checkpoints" / LATEST, "wb") as f:
         torch.save(slim, f)
     info = {"exported_from": Path(run_dir).name, "global_step": state["global_step"], "note": note}

@@ -104,7 +104,7 @@ def test_export_policy_writes_a_small_run_folder(tmp_path):
     (run / "config.json").write_text(json.dumps(config))
     out = export_policy(run, tmp_path / "shipped", note="test")
     state = load_checkpoint(out)
-    assert "optimizer" not in state["ppo"] and state["global_step"] == 64
+    assert "optimizer" not in state["groups"]["legs22"]["ppo"] and state["global_step"] == 64
     assert load_run_config(out).runs_dir == "runs"
     assert load_run_config(out).init_from == "base-run"  # no path of the exporting machine
     assert json.loads((out / "policy.json").read_text())["exported_from"] == "r"

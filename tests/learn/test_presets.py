@@ -23,7 +23,7 @@ def test_walk_rough_climbs_its_curriculum_from_a_level_run(tmp_path):
     assert trainer.terrain_height == 0.02
     start = {k: v.clone() for k, v in trainer.ppo.agent.state_dict().items()}
 
-    saved = load_checkpoint(level)["ppo"]["agent"]
+    saved = load_checkpoint(level)["groups"]["legs22"]["ppo"]["agent"]
     assert saved.keys() == start.keys()
     assert all((saved[k] == v).all() for k, v in start.items())  # started from the level run
     trainer.train()
@@ -53,7 +53,7 @@ def test_walk_level_fine_tunes_a_plain_imitation_run_with_the_phase_as_new_input
     from biomimic.tasks.imitation import ImitationConfig
 
     plain = train(_small(TrainConfig(task=ImitationConfig(body="legs22")), tmp_path, "plain", 8 * 16))
-    saved = load_checkpoint(plain)
+    saved = load_checkpoint(plain)["groups"]["legs22"]
     before = PPO(saved["obs_dim"], saved["act_dim"], preset("walk-level").ppo)
     before.load_state_dict(saved["ppo"])
     cfg = _small(preset("walk-level"), tmp_path, "level", 8 * 16)

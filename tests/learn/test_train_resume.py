@@ -51,9 +51,9 @@ def test_resume_continues_with_everything_restored(tmp_path):
     after = load_checkpoint(run)
     assert after["global_step"] == 512 and after["iteration"] == 8
     assert _steps(run) == [64 * k for k in range(1, 9)]  # no duplicated or missing rows
-    changed = any(not torch.equal(before["ppo"]["agent"][k], after["ppo"]["agent"][k]) for k in before["ppo"]["agent"])
-    assert changed
-    assert "optimizer" in after["ppo"] and after["ppo"]["normalizer"]["count"] > before["ppo"]["normalizer"]["count"]
+    before, after = before["groups"]["legs22"]["ppo"], after["groups"]["legs22"]["ppo"]
+    assert any(not torch.equal(before["agent"][k], after["agent"][k]) for k in before["agent"])
+    assert "optimizer" in after and after["normalizer"]["count"] > before["normalizer"]["count"]
 
 
 def test_corrupt_checkpoint_is_named(tmp_path):

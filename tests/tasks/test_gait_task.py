@@ -12,6 +12,10 @@ from biomimic.tasks.imitation import GaitOptions, ImitationConfig
 from biomimic.tasks.registry import make_task
 
 
+def _step(task, action):
+    return task.step({task.agent: action})
+
+
 def _task(recipe: str, **kw) -> GaitTask:
     return make_task(ImitationConfig(num_envs=8, nthread=1, gait=GaitOptions(recipe=recipe), **kw))
 
@@ -20,24 +24,23 @@ def _task(recipe: str, **kw) -> GaitTask:
 def test_recipes_step_and_report_their_terms(recipe):
     task = _task(recipe)
     assert isinstance(task, GaitTask)
-    obs = task.reset()
+    obs = task.reset()[task.agent]
     assert obs.shape == (8, task.obs_dim) and torch.isfinite(obs).all()
-    _, reward, terminated, _, info = task.step(torch.zeros(8, task.act_dim))
+    result = _step(task, torch.zeros(8, task.act_dim))
+    reward = result.reward[task.agent]
     assert torch.isfinite(reward).all() and (reward >= 0).all() and (reward <= 1).all()
-    assert "goal" in info["terms"]
+    assert "goal" in result.terms
     if recipe == "thesis":
-        assert {"imitation", "feet_crossed"} <= set(info["terms"])
+        assert {"imitation", "feet_crossed"} <= set(result.terms)
 
 
 def test_thesis_episodes_end_only_when_the_pelvis_falls():
     task = _task("thesis", site_deviation_threshold=1e-6)  # tracking thresholds do not apply
     task.reset()
-    _, _, terminated, _, _ = task.step(torch.zeros(8, task.act_dim))
-    assert not terminated.any()  # standing at the reference start: far from a fall
+    assert not _step(task, torch.zeros(8, task.act_dim)).terminated.any()  # at the reference start: far from a fall
     ended_early = torch.zeros(8, dtype=torch.bool)
     for _ in range(200):  # no muscle drive: the body collapses
-        _, _, terminated, _, _ = task.step(-torch.ones(8, task.act_dim))
-        ended_early |= terminated
+        ended_early |= _step(task, -torch.ones(8, task.act_dim)).terminated
         if ended_early.all():
             break
     assert ended_early.all()
@@ -80,12 +83,13 @@ def test_effort_costs_the_mean_squared_activation():
     for level in (-1.0, 1.0):  # excitation 0, then 1
         plain.reset(), costly.reset()
         action = torch.full((8, plain.act_dim), level)
-        _, r_plain, _, _, _ = plain.step(action)
-        _, r_costly, _, _, info = costly.step(action)
+        r_plain = _step(plain, action).reward[plain.agent]
+        result = _step(costly, action)
+        r_costly, info = result.reward[costly.agent], result
         act = costly.sim.state().act
         torch.testing.assert_close(r_plain - r_costly, 0.5 * act.square().mean(dim=1), atol=1e-6, rtol=0)
         gaps.append((r_plain - r_costly).mean().item())
-        assert "effort" in info["terms"]
+        assert "effort" in info.terms
     assert gaps[1] > gaps[0] + 0.01
 
 
@@ -100,8 +104,8 @@ def test_angle_term_scores_the_gait_joint_angles():
     rewards, infos = [], []
     for task in tasks:
         task.reset()
-        _, reward, _, _, info = task.step(torch.zeros((8, task.act_dim)))
-        rewards.append(reward), infos.append(info)
+        result = _step(task, torch.zeros((8, task.act_dim)))
+        rewards.append(result.reward[task.agent]), infos.append(result.terms)
     tracking = rewards[0]
     goal = (rewards[1] - 0.8 * tracking) / 0.2
     angled = tasks[2]
@@ -110,9 +114,9 @@ def test_angle_term_scores_the_gait_joint_angles():
     err = (angled.sim.state().qpos[:, qadr] - ref.qpos[:, qadr]).square().mean(1)
     assert err.min() > 0  # limp muscles: the angles have left the reference
     angles = torch.exp(-40.0 * err)
-    torch.testing.assert_close(infos[2]["terms"]["angles"], angles.mean(), atol=1e-5, rtol=0)  # logs means
+    torch.testing.assert_close(infos[2]["angles"], angles.mean(), atol=1e-5, rtol=0)  # logs means
     torch.testing.assert_close(rewards[2], 0.5 * tracking + 0.2 * goal + 0.3 * angles, atol=1e-5, rtol=0)
-    assert "angles" not in infos[1]["terms"]
+    assert "angles" not in infos[1]
 
 
 def test_angle_joint_weights_scale_each_joints_squared_error():
@@ -123,10 +127,10 @@ def test_angle_joint_weights_scale_each_joints_squared_error():
         gait = GaitOptions(recipe="tracking", angle_weight=0.3, angle_joint_weights=factors)
         task = make_task(ImitationConfig(num_envs=4, nthread=1, gait=gait))
         task.reset()
-        _, _, _, _, info = task.step(torch.zeros((4, task.act_dim)))
+        terms = _step(task, torch.zeros((4, task.act_dim))).terms
         ref = task.ref.at(task.start + task.t, task.clip)
         errors[factors] = (task.sim.state().qpos[:, task.thesis_qadr] - ref.qpos[:, task.thesis_qadr]).square()
-        rewards[factors] = info["terms"]["angles"]
+        rewards[factors] = terms["angles"]
     sq = errors[(1.0, 1.0, 4.0, 1.0)]
     knees = [THESIS_JOINTS.index(f"knee_angle_{s}") for s in "rl"]
     factor = torch.ones(8)

@@ -4,6 +4,7 @@ import torch
 
 from biomimic.errors import ConfigError
 from biomimic.tasks import ImitationConfig, ImitationTask
+from biomimic.tasks.interface import StepResult
 
 
 @pytest.fixture(scope="module")
@@ -11,14 +12,21 @@ def task():
     return ImitationTask(ImitationConfig(num_envs=6, nthread=2, max_episode_steps=50, seed=1))
 
 
+def _step(task, action):
+    return task.step({task.agent: action})
+
+
 def test_observation_and_step_contract(task):
+    assert task.agents == ("legs22",) and task.obs_layouts["legs22"].size == task.obs_dim
     obs = task.reset()
-    assert obs.shape == (6, task.obs_dim) and torch.isfinite(obs).all()
-    obs, reward, terminated, truncated, info = task.step(torch.zeros(6, task.act_dim))
-    assert obs.shape == (6, task.obs_dim)
-    assert reward.shape == terminated.shape == truncated.shape == (6,)
+    assert obs["legs22"].shape == (6, task.obs_dim) and torch.isfinite(obs["legs22"]).all()
+    result = _step(task, torch.zeros(6, task.act_dim))
+    assert isinstance(result, StepResult) and result.obs["legs22"].shape == (6, task.obs_dim)
+    reward = result.reward["legs22"]
+    assert reward.shape == result.terminated.shape == result.truncated.shape == (6,)
     assert ((reward >= 0) & (reward <= 1.11 + 1e-6)).all()
-    assert set(info["metrics"]) >= {"joint_error_deg", "site_error_cm", "muscle_activation"}
+    assert set(result.metrics) >= {"joint_error_deg", "site_error_cm", "muscle_activation"}
+    assert result.unstable.dim() == 0 and all(v.dim() == 0 for v in result.terms.values())
 
 
 def test_reference_state_init_matches_the_reference(task):
@@ -28,10 +36,10 @@ def test_reference_state_init_matches_the_reference(task):
     ref = task.ref.at(task.start)
     torch.testing.assert_close(s.qpos, ref.qpos, atol=1e-5, rtol=0)
     torch.testing.assert_close(s.site_pos, ref.site_pos, atol=1e-4, rtol=0)
-    _, reward, terminated, _, info = task.step(torch.zeros(6, task.act_dim))
-    assert not terminated.any()
-    assert reward.mean() > 0.7
-    assert info["metrics"]["site_error_cm"].max() < 3.0
+    result = _step(task, torch.zeros(6, task.act_dim))
+    assert not result.terminated.any()
+    assert result.reward[task.agent].mean() > 0.7
+    assert result.metrics["site_error_cm"].max() < 3.0
 
 
 def test_random_phases(task):
@@ -48,9 +56,9 @@ def test_terminates_when_the_body_leaves_the_reference(task):
     q, v = s.qpos.clone(), s.qvel.clone()
     q[2, 0] += 1.0  # pelvis a metre off the reference
     task.sim.reset(torch.tensor([2]), q[2:3], v[2:3])
-    _, reward, terminated, _, info = task.step(torch.zeros(6, task.act_dim))
-    assert terminated.tolist() == [False, False, True, False, False, False]
-    assert info["episode_length"].tolist() == [1]
+    result = _step(task, torch.zeros(6, task.act_dim))
+    assert result.terminated.tolist() == [False, False, True, False, False, False]
+    assert result.episodes.lengths.tolist() == [1]
     assert task.t[2] == 0  # that environment was reset
 
 
@@ -62,21 +70,21 @@ def test_truncates_at_max_episode_steps():
     )
     task.reset()
     for _ in range(3):
-        _, _, terminated, truncated, info = task.step(torch.zeros(2, task.act_dim))
-    assert truncated.all() and not terminated.any()
-    assert info["episode_success"].all()
+        result = _step(task, torch.zeros(2, task.act_dim))
+    assert result.truncated.all() and not result.terminated.any()
+    assert result.episodes.success.all() and result.final_obs[task.agent].shape == (2, task.obs_dim)
 
 
 def test_nan_in_simulation_resets_that_environment(task):
     task.reset()
-    task.step(torch.zeros(6, task.act_dim))
+    _step(task, torch.zeros(6, task.act_dim))
     task.sim._qvel[4, 10] = np.nan  # what a diverging integration leaves behind
-    obs, reward, terminated, _, info = task.step(torch.zeros(6, task.act_dim))
-    assert info["unstable"] == 1
-    assert terminated[4] and reward[4] == 0
-    assert torch.isfinite(obs).all()
-    obs, reward, terminated, _, info = task.step(torch.zeros(6, task.act_dim))
-    assert info["unstable"] == 0 and torch.isfinite(reward).all()
+    result = _step(task, torch.zeros(6, task.act_dim))
+    assert result.unstable == 1
+    assert result.terminated[4] and result.reward[task.agent][4] == 0
+    assert torch.isfinite(result.obs[task.agent]).all()
+    result = _step(task, torch.zeros(6, task.act_dim))
+    assert result.unstable == 0 and torch.isfinite(result.reward[task.agent]).all()
 
 
 def test_ground_variants_give_episodes_their_own_terrain_and_friction():
@@ -99,7 +107,7 @@ def test_ground_variants_give_episodes_their_own_terrain_and_friction():
         drawn.add(round(float(batch.get_model(0).geom_friction[0, 0]), 6))
     assert drawn == set(mu.round(6))
     for _ in range(5):
-        task.step(torch.zeros(6, task.act_dim))
+        _step(task, torch.zeros(6, task.act_dim))
     assert torch.isfinite(task.sim.state().qpos).all()
     with pytest.raises(ConfigError, match="friction_range"):
         ImitationTask(ImitationConfig(num_envs=2, nthread=1, friction_range=(1.0,)))
@@ -114,7 +122,7 @@ def test_slippery_ground_slides_the_feet_more():
         task.reset()
         x0 = task.sim.state().site_pos[:, 1:, 0].clone()  # the leg sites
         for _ in range(20):
-            task.step(torch.zeros(4, task.act_dim))
+            _step(task, torch.zeros(4, task.act_dim))
         moved = (task.sim.state().site_pos[:, 1:, 0] - x0).abs()
         slide.append(moved.min(dim=1).values.mean().item())  # the site that held on best: a stance foot
     assert slide[0] > slide[1] + 0.03
@@ -165,7 +173,7 @@ def test_start_segments_send_episodes_where_they_fail():
 
     task.sampler.failure_rate[:] = 1.0
     started = task._start_segment(task.clip, task.start)
-    task.step(torch.zeros(64, task.act_dim))  # one-step episodes: all end unfailed
+    _step(task, torch.zeros(64, task.act_dim))  # one-step episodes: all end unfailed
     tried = torch.zeros(4, dtype=torch.bool)
     tried[started] = True
     assert (task.sampler.failure_rate[tried] < 1.0).all() and (task.sampler.failure_rate[~tried] == 1.0).all()

@@ -39,7 +39,7 @@ def test_imitation_task_trains_on_a_motion_library(tmp_path):
     np.testing.assert_allclose(task.sim.state().qpos[:, :3].numpy(), frame.qpos[:, :3].numpy(), atol=1e-5)
     before = task.sampler.failure_rate.clone()
     for _ in range(60):
-        task.step(torch.zeros(task.num_envs, task.act_dim))  # no muscle drive: episodes fail early
+        task.step({task.agent: torch.zeros(task.num_envs, task.act_dim)})  # no muscle drive: episodes fail early
     assert (task.sampler.failure_rate != before).any()
     # A short PPO run on the library: trains, logs, checkpoints.
     tc = TrainConfig(

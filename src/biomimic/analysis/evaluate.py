@@ -9,6 +9,7 @@ import torch
 from tqdm import tqdm
 
 from biomimic.analysis.policy import load_policy
+from biomimic.learn.groups import act_deterministic
 
 
 def evaluate(
@@ -25,14 +26,15 @@ def evaluate(
     frame coverage: mean fraction of the `episode_steps` reference frames tracked before failing.
     Errors are averaged over the frames each episode was alive.
     """
-    _, task, ppo = load_policy(Path(run_dir), num_envs, episode_steps, seed, checkpoint)
+    _, task, policies = load_policy(Path(run_dir), num_envs, episode_steps, seed, checkpoint)
     obs = task.reset()
     alive = torch.ones(num_envs, dtype=torch.bool)
     length = torch.zeros(num_envs)
     sums: dict[str, torch.Tensor] = {}
     for _ in tqdm(range(episode_steps), desc="eval", disable=not progress):
-        obs, _, terminated, truncated, info = task.step(ppo.act_deterministic(obs))
-        for key, value in info["metrics"].items():
+        result = task.step(act_deterministic(policies, obs))
+        obs, terminated, truncated = result.obs, result.terminated, result.truncated
+        for key, value in result.metrics.items():
             value = torch.where(alive, torch.nan_to_num(value), torch.zeros_like(value))
             sums[key] = sums.get(key, torch.zeros(num_envs)) + value
         length += alive.float()

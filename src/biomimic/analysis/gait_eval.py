@@ -28,6 +28,7 @@ from biomimic.analysis.gait import (
 )
 from biomimic.analysis.policy import load_policy
 from biomimic.errors import ConfigError
+from biomimic.learn.groups import act_deterministic
 from biomimic.motion.library import load_motion
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import foot_heights
@@ -110,7 +111,7 @@ def rollout(
     `start_fractions` (0-1) of the way through the reference."""
     steps = int(round((seconds or cfg.seconds) * 100))
     episodes = cfg.episodes if start_fractions is None else len(start_fractions)
-    _, task, ppo = load_policy(
+    _, task, policies = load_policy(
         Path(run_dir),
         episodes,
         steps + 10,
@@ -133,7 +134,8 @@ def rollout(
     alive = torch.ones(episodes, dtype=torch.bool)
     rec = {k: [] for k in ("qpos", "qvel", "act", "torque", "foot_force", "alive")}
     for _ in tqdm(range(steps), desc=f"gait {terrain}", disable=not progress):
-        obs, _, terminated, _, _ = task.step(ppo.act_deterministic(obs))
+        result = task.step(act_deterministic(policies, obs))
+        obs, terminated = result.obs, result.terminated
         s = task.sim.state()
         fell = s.entity(task.entity).root_height < fall_height
         alive &= ~(fell | terminated)

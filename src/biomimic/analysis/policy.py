@@ -9,6 +9,7 @@ from pathlib import Path
 import torch
 
 from biomimic.errors import CheckpointError
+from biomimic.learn.groups import saved_groups
 from biomimic.learn.ppo import PPO
 from biomimic.learn.train import TrainConfig, load_run_config
 from biomimic.runs import load_checkpoint
@@ -19,22 +20,27 @@ from biomimic.tasks.registry import make_task
 
 def load_policy(
     run_dir: Path, num_envs: int, episode_steps: int, seed: int, checkpoint: str = "latest.pt", **task_overrides
-) -> tuple[TrainConfig, ImitationTask, PPO]:
-    """`task_overrides`: ImitationConfig fields to evaluate under other conditions than trained
-    (e.g. another terrain, no tracking terminations)."""
+) -> tuple[TrainConfig, ImitationTask, dict[str, PPO]]:
+    """A run's task and each agent's policy (in evaluation mode). `task_overrides`:
+    ImitationConfig fields to evaluate under other conditions than trained (e.g. another
+    terrain, no tracking terminations)."""
     cfg = load_run_config(run_dir)
     overrides = {"num_envs": num_envs, "max_episode_steps": episode_steps, "seed": seed, **task_overrides}
     cfg.task = dataclasses.replace(cfg.task, **overrides)
     state = load_checkpoint(run_dir, checkpoint)
     task = make_task(cfg.task)
-    trained_on = checkpoint_layout(state, task.obs_layout)
-    if trained_on != task.obs_layout:
-        raise CheckpointError(
-            f"{run_dir}: its policy reads the observation terms {trained_on.to_json()}, the task builds "
-            f"{task.obs_layout.to_json()}"
-        )
-    ppo = PPO(task.obs_dim, task.act_dim, cfg.ppo)
-    ppo.load_state_dict(state["ppo"])
-    ppo.agent.eval()
+    policies = {}
+    for agent, saved in saved_groups(state, task.agents).items():
+        layout = task.obs_layouts[agent]
+        trained_on = checkpoint_layout(saved, layout)
+        if trained_on != layout:
+            raise CheckpointError(
+                f"{run_dir}: its policy of {agent} reads the observation terms {trained_on.to_json()}, the task "
+                f"builds {layout.to_json()}"
+            )
+        ppo = PPO(layout.size, task.act_dims[agent], cfg.ppo)
+        ppo.load_state_dict(saved["ppo"])
+        ppo.agent.eval()
+        policies[agent] = ppo
     torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)
-    return cfg, task, ppo
+    return cfg, task, policies

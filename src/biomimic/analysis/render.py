@@ -11,6 +11,7 @@ from tqdm import tqdm
 
 from biomimic.analysis.policy import load_policy
 from biomimic.errors import BioMimicError
+from biomimic.learn.groups import act_deterministic
 
 
 def render(
@@ -27,7 +28,7 @@ def render(
 ) -> Path:
     """`fps` frames per second of video; the policy runs at the control rate in between."""
     steps = int(seconds * 100)
-    _, task, ppo = load_policy(Path(run_dir), 1, steps, seed, checkpoint)
+    _, task, policies = load_policy(Path(run_dir), 1, steps, seed, checkpoint)
     model = task.body.model
     try:
         renderer = mujoco.Renderer(model, height, width)
@@ -50,7 +51,7 @@ def render(
         for step in tqdm(range(steps), desc="render", disable=not progress):
             if step % every == 0:
                 writer.append_data(_frame(task, renderer, sim_data, ref_data, camera, option, perturb, ghost_offset))
-            obs = task.step(ppo.act_deterministic(obs))[0]
+            obs = task.step(act_deterministic(policies, obs)).obs
     renderer.close()
     return out
 

@@ -23,9 +23,11 @@ from tqdm import tqdm
 from biomimic import runs
 from biomimic.errors import CheckpointError, ConfigError
 from biomimic.faults import crash_point
+from biomimic.learn.groups import PolicyGroup, saved_groups
 from biomimic.learn.ppo import PPO, PPOConfig, Rollout
 from biomimic.learn.widen import widen_inputs
-from biomimic.tasks.imitation import ImitationConfig, ImitationTask
+from biomimic.tasks.imitation import ImitationConfig
+from biomimic.tasks.interface import VecTask
 from biomimic.tasks.observations import checkpoint_layout, column_map
 from biomimic.tasks.registry import make_task
 
@@ -46,6 +48,8 @@ class TrainConfig:
     """Start from the latest checkpoint of this run folder or shipped policy (policy, value,
     normalizer): fine-tuning, e.g. a rough-ground policy from a level-ground one. Action sizes must
     match; observation terms are matched by name, and terms the policy lacks start at zero weight."""
+    frozen_agents: tuple[str, ...] = ()
+    """Agents whose policy acts but is not trained (e.g. a partner held to its initial policy)."""
     terrain_curriculum: tuple[float, ...] = ()
     """Rough-terrain heights (m) trained in turn, each for an equal share of the steps; empty: the
     task's own terrain throughout."""
@@ -56,10 +60,13 @@ def load_run_config(run_dir: Path) -> TrainConfig:
 
 
 class Trainer:
-    """The PPO loop over one task. `resume_from`: a checkpoint of this run to go on from;
-    without one the run starts at step 0 (and writes its config)."""
+    """The PPO loop over one task, one policy group per agent. `resume_from`: a checkpoint of
+    this run to go on from; without one the run starts at step 0 (and writes its config).
+    `task`: a task to train on instead of the one `cfg.task` builds (any `VecTask`)."""
 
-    def __init__(self, cfg: TrainConfig, run_dir: Path, resume_from: dict | None = None):
+    def __init__(
+        self, cfg: TrainConfig, run_dir: Path, resume_from: dict | None = None, task: VecTask | None = None
+    ):
         check_train_config(cfg)
         torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)
         self.cfg = cfg
@@ -70,16 +77,26 @@ class Trainer:
         if state is not None:
             self.global_step = state["global_step"]
         self.terrain_height = self._curriculum_height()
-        self.task: ImitationTask = make_task(self._task_config())
-        self.ppo = PPO(self.task.obs_dim, self.task.act_dim, cfg.ppo)
+        self.task: VecTask = task if task is not None else make_task(self._task_config())
+        self.groups = {
+            agent: PolicyGroup(agent, PPO(layout.size, self.task.act_dims[agent], cfg.ppo), layout,
+                               self.task.act_dims[agent], frozen=agent in cfg.frozen_agents)
+            for agent, layout in self.task.obs_layouts.items()
+        }  # fmt: skip
+        unknown = [a for a in cfg.frozen_agents if a not in self.groups]
+        if unknown:
+            raise ConfigError(f"--frozen-agents names {unknown}; this task's agents are {list(self.groups)}")
         if cfg.ppo.symmetry_coef > 0:
             from biomimic.tasks.symmetry import task_mirrors
 
-            self.ppo.set_mirrors(*task_mirrors(self.task))  # terrains change, the layout does not
+            # terrains change, the layout does not
+            self.groups[self.task.agent].ppo.set_mirrors(*task_mirrors(self.task))
         if cfg.init_from and state is None:
-            self.ppo.load_state_dict(self._initial_policy(cfg.init_from))
+            for agent, ppo_state in self._initial_policies(cfg.init_from).items():
+                self.groups[agent].ppo.load_state_dict(ppo_state)
         if state is not None:
-            self.ppo.load_state_dict(state["ppo"])
+            for agent, saved in saved_groups(state, self.task.agents).items():
+                self.groups[agent].ppo.load_state_dict(saved["ppo"])
             self.global_step, self.iteration = state["global_step"], state["iteration"]
             runs.restore_rng_state(state["rng"])
         else:
@@ -89,25 +106,36 @@ class Trainer:
 
         self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=self.global_step)
 
-    def _initial_policy(self, run: str) -> dict:
-        """The PPO state to fine-tune from: the run's own, or widened (by term name) when this
-        task observes terms that run's policy did not (e.g. the gait phase)."""
+    @property
+    def ppo(self) -> PPO:
+        """The learner of a one-agent task."""
+        if len(self.groups) != 1:
+            raise ConfigError(f"this task has agents {list(self.groups)}: pick one of trainer.groups")
+        return next(iter(self.groups.values())).ppo
+
+    def _initial_policies(self, run: str) -> dict[str, dict]:
+        """Each agent's PPO state to fine-tune from: that run's own, or widened (by term name)
+        where this task observes terms the run's policy did not (e.g. the gait phase)."""
         run = runs.resolve_run(run)
         start = runs.load_checkpoint(run)
-        if start["act_dim"] != self.task.act_dim:
-            raise CheckpointError(
-                f"{run}: its policy gives {start['act_dim']} actions, this task takes {self.task.act_dim}"
-            )
-        old, new = checkpoint_layout(start, self.task.obs_layout), self.task.obs_layout
-        try:
-            column_map(old, new)
-        except CheckpointError as exc:
-            raise CheckpointError(f"{run}: {exc}") from None
-        if old != new:
-            added = [n for n in new.names if n not in old.names]
-            print(f"init-from {run}: new inputs {', '.join(added) or '(reordered)'} start with zero weight")
-            return widen_inputs(start["ppo"], old, new)
-        return start["ppo"]
+        out = {}
+        for agent, saved in saved_groups(start, self.task.agents).items():
+            group = self.groups[agent]
+            if saved["act_dim"] != group.act_dim:
+                got, want = saved["act_dim"], group.act_dim
+                raise CheckpointError(f"{run}: its policy of {agent} gives {got} actions, this task takes {want}")
+            old = checkpoint_layout(saved, group.layout)
+            try:
+                column_map(old, group.layout)
+            except CheckpointError as exc:
+                raise CheckpointError(f"{run}: {exc}") from None
+            if old != group.layout:
+                added = [n for n in group.layout.names if n not in old.names]
+                print(f"init-from {run}: new inputs of {agent}: {', '.join(added) or '(reordered)'}, at zero weight")
+                out[agent] = widen_inputs(saved["ppo"], old, group.layout)
+            else:
+                out[agent] = saved["ppo"]
+        return out
 
     def _curriculum_height(self) -> float | None:
         stages = self.cfg.terrain_curriculum
@@ -121,7 +149,7 @@ class Trainer:
             return self.cfg.task
         return dataclasses.replace(self.cfg.task, terrain="rough", terrain_height=self.terrain_height)
 
-    def _advance_curriculum(self, obs: torch.Tensor) -> torch.Tensor:
+    def _advance_curriculum(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Rebuild the task on the next terrain when its share of the steps begins."""
         height = self._curriculum_height()
         if height == self.terrain_height:
@@ -132,69 +160,75 @@ class Trainer:
 
     def checkpoint_state(self) -> dict:
         return {
-            "ppo": self.ppo.state_dict(),
+            "groups": {agent: group.state_dict() for agent, group in self.groups.items()},
             "global_step": self.global_step,
             "iteration": self.iteration,
             "rng": runs.rng_state(),
-            "obs_dim": self.task.obs_dim,
-            "obs_layout": self.task.obs_layout.to_json(),
-            "act_dim": self.task.act_dim,
         }
 
     def checkpoint(self) -> Path:
         return runs.save_checkpoint(self.run_dir, self.checkpoint_state(), self.global_step)
 
-    def _collect(self, obs: torch.Tensor, stats: dict) -> tuple[Rollout, torch.Tensor, torch.Tensor]:
-        T = self.cfg.ppo.rollout_steps
-        buf = {k: [] for k in ("obs", "actions", "logprobs", "values", "rewards", "dones")}
-        raw_obs = []
-        for _ in range(T):
-            nobs, action, logp, value = self.ppo.act(obs)
-            raw_obs.append(obs)
-            obs, reward, terminated, truncated, info = self.task.step(action)
-            self.ppo.end_episodes(terminated | truncated)
-            if truncated.any():  # the episode did not fail: bootstrap from the value it had left
-                reward = reward + self.cfg.ppo.gamma * truncated * self.ppo.value(info["final_obs"])
-            for k, v in (
-                ("obs", nobs),
-                ("actions", action),
-                ("logprobs", logp),
-                ("values", value),
-                ("rewards", reward),
-                ("dones", (terminated | truncated).float()),
-            ):
-                buf[k].append(v)
-            stats["returns"] += info["episode_return"].tolist()
-            stats["lengths"] += info["episode_length"].tolist()
-            stats["success"] += info["episode_success"].float().tolist()
-            stats["unstable"] += info["unstable"]
-            stats["joint_error_deg"] += info["metrics"]["joint_error_deg"].nanmean().item()
-            stats["site_error_cm"] += info["metrics"]["site_error_cm"].nanmean().item()
-            for k, v in info["terms"].items():
-                stats[f"reward_{k}"] = stats.get(f"reward_{k}", 0.0) + v.item()
-        if self.cfg.ppo.normalize_obs:
-            self.ppo.normalizer.update(torch.cat(raw_obs))
-        rollout = Rollout(**{k: torch.stack(v) for k, v in buf.items()})
-        return rollout, obs, self.ppo.value(obs)
+    def _collect(self, obs: dict[str, torch.Tensor], stats: dict):
+        """A rollout of `rollout_steps` from `obs`: one `Rollout` per agent, the next observation
+        and each agent's value of it. Statistics stay tensors until the iteration's log."""
+        cfg = self.cfg.ppo
+        keys = ("obs", "actions", "logprobs", "values", "rewards", "dones")
+        buf = {agent: {k: [] for k in keys} for agent in self.groups}
+        raw_obs = {agent: [] for agent in self.groups}
+        for _ in range(cfg.rollout_steps):
+            actions, acted = {}, {}
+            for agent, group in self.groups.items():
+                acted[agent] = group.ppo.act(obs[agent])
+                actions[agent] = acted[agent][1]
+                raw_obs[agent].append(obs[agent])
+            result = self.task.step(actions)
+            done = result.terminated | result.truncated
+            for agent, group in self.groups.items():
+                nobs, action, logp, value = acted[agent]
+                group.ppo.end_episodes(done)
+                reward = result.reward[agent]
+                if result.final_obs is not None:  # an episode did not fail: bootstrap from the value it had left
+                    reward = reward + cfg.gamma * result.truncated * group.ppo.value(result.final_obs[agent])
+                for k, v in zip(keys, (nobs, action, logp, value, reward, done.float()), strict=True):
+                    buf[agent][k].append(v)
+            obs = result.obs
+            stats["returns"].append(result.episodes.returns)
+            stats["lengths"].append(result.episodes.lengths.float())
+            stats["success"].append(result.episodes.success.float())
+            stats["unstable"] = stats["unstable"] + result.unstable
+            for k, v in result.metrics.items():
+                stats["metrics"][k] = stats["metrics"].get(k, 0.0) + v.nanmean()
+            for k, v in result.terms.items():
+                stats[f"reward_{k}"] = stats.get(f"reward_{k}", 0.0) + v
+        rollouts, last_values = {}, {}
+        for agent, group in self.groups.items():
+            if cfg.normalize_obs and not group.frozen:
+                group.ppo.normalizer.update(torch.cat(raw_obs[agent]))
+            rollouts[agent] = Rollout(**{k: torch.stack(v) for k, v in buf[agent].items()})
+            last_values[agent] = group.ppo.value(obs[agent])
+        return rollouts, obs, last_values
 
-    def iterate(self, obs: torch.Tensor):
-        """One PPO iteration: a rollout from `obs`, then an update. Returns the next observation,
-        the rollout's episode statistics, the losses, the rollout and (collect, total) seconds."""
+    def iterate(self, obs: dict[str, torch.Tensor]):
+        """One PPO iteration: a rollout from `obs`, then an update of every group that is not
+        frozen. Returns the next observation, the rollout's statistics, the losses, the
+        rollouts and (collect, total) seconds."""
         t0 = time.perf_counter()
-        stats = {
-            "returns": [],
-            "lengths": [],
-            "success": [],
-            "unstable": 0,
-            "joint_error_deg": 0.0,
-            "site_error_cm": 0.0,
-        }
-        self.ppo.set_progress(self.global_step / self.cfg.ppo.total_steps)
-        rollout, obs, last_value = self._collect(obs, stats)
+        zero = torch.zeros((), device=self.task.device)
+        stats = {"returns": [], "lengths": [], "success": [], "unstable": zero, "metrics": {}}
+        for group in self.groups.values():
+            group.ppo.set_progress(self.global_step / self.cfg.ppo.total_steps)
+        rollouts, obs, last_values = self._collect(obs, stats)
         crash_point("collected")
         t1 = time.perf_counter()
-        losses = self.ppo.update(rollout, last_value)
-        return obs, stats, losses, rollout, (t1 - t0, time.perf_counter() - t0)
+        losses = {}
+        for agent, group in self.groups.items():
+            if group.frozen:
+                continue
+            update = group.ppo.update(rollouts[agent], last_values[agent])
+            prefix = "" if len(self.groups) == 1 else f"{agent}/"
+            losses.update({prefix + k: v for k, v in update.items()})
+        return obs, stats, losses, rollouts, (t1 - t0, time.perf_counter() - t0)
 
     def train(self) -> Path:
         cfg = self.cfg
@@ -210,10 +244,10 @@ class Trainer:
         )
         while self.global_step < cfg.ppo.total_steps:
             obs = self._advance_curriculum(obs)
-            obs, stats, losses, rollout, (collect_s, total_s) = self.iterate(obs)
+            obs, stats, losses, rollouts, (collect_s, total_s) = self.iterate(obs)
             self.global_step += steps_per_iter
             self.iteration += 1
-            row = self._metrics(stats, losses, rollout, steps_per_iter, collect_s, total_s)
+            row = self._metrics(stats, losses, rollouts, steps_per_iter, collect_s, total_s)
             self._log(row)
             bar.update(steps_per_iter)
             bar.set_postfix(
@@ -226,24 +260,27 @@ class Trainer:
         self.writer.close()
         return self.run_dir
 
-    def _metrics(self, stats, losses, rollout, steps, collect_s, total_s) -> dict:
+    def _metrics(self, stats, losses, rollouts, steps, collect_s, total_s) -> dict:
         T = self.cfg.ppo.rollout_steps
-        mean = lambda xs: float(sum(xs) / len(xs)) if xs else float("nan")  # noqa: E731
+        ended = {k: torch.cat(stats[k]) for k in ("returns", "lengths", "success")}
+        mean = lambda x: float(x.mean()) if len(x) else float("nan")  # noqa: E731
+        first = self.task.agents[0]
         row = {
             "step": self.global_step,
             "iteration": self.iteration,
-            "episode_return": mean(stats["returns"]),
-            "episode_length": mean(stats["lengths"]),
-            "success_rate": mean(stats["success"]),
-            "episodes": len(stats["lengths"]),
-            "step_reward": rollout.rewards.mean().item(),
-            "joint_error_deg": stats["joint_error_deg"] / T,
-            "site_error_cm": stats["site_error_cm"] / T,
-            "unstable_resets": stats["unstable"],
+            "episode_return": mean(ended["returns"]),
+            "episode_length": mean(ended["lengths"]),
+            "success_rate": mean(ended["success"]),
+            "episodes": len(ended["lengths"]),
+            "step_reward": rollouts[first].rewards.mean().item(),
+            **{k: float(v) / T for k, v in stats["metrics"].items()},  # tracking errors, activation
+            "unstable_resets": int(stats["unstable"]),
             "sps": steps / total_s,
             "collect_sps": steps / collect_s,
         }
-        row.update({k: v / T for k, v in stats.items() if k.startswith("reward_")})
+        for agent in self.task.agents[1:]:
+            row[f"step_reward_{agent}"] = rollouts[agent].rewards.mean().item()
+        row.update({k: float(v) / T for k, v in stats.items() if k.startswith("reward_")})
         row.update(losses)
         return row
 

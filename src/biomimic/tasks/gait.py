@@ -82,7 +82,7 @@ class GaitTask(ImitationTask):
         self.heading_left = torch.tensor([0.0, 1.0, 0.0], device=self.device)
         self.fall_height = self.cfg.gait.fall_height_fraction * self.ref.mean_root_height()
 
-    def reset(self, starts: torch.Tensor | None = None) -> torch.Tensor:
+    def reset(self, starts: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         self._prev_root_vel = None
         return super().reset(starts)
 

@@ -1,11 +1,11 @@
-"""MuscleMimic-style motion tracking as a batched vector environment.
+"""MuscleMimic-style motion tracking as a batched vector environment (`tasks/interface.py`):
+one agent, the body, named after it.
 
-Interface (rsl_rl-like, all torch, one row per environment):
-    obs = task.reset()
-    obs, reward, terminated, truncated, info = task.step(action)
+    obs = task.reset()                          # {body: (N, obs)}
+    result = task.step({body: actions})         # StepResult
 Environments that end are reset inside `step` (reference state initialization at a random
-phase); when an episode was truncated, `info["final_obs"]` holds the observations before that
-reset (else None), for bootstrapping the value of truncated episodes.
+phase); when an episode was truncated, `result.final_obs` holds the observations before that
+reset, for bootstrapping the value of truncated episodes.
 Actions are muscle excitations: `ctrl = clip(0.5 + 0.5 a, 0, 1)`.
 """
 
@@ -25,6 +25,7 @@ from biomimic.motion.library import load_motions
 from biomimic.sim import MujocoCPUSimulator, Simulator
 from biomimic.sim.base import EntityState
 from biomimic.tasks.geometry import heading_rotation, quat_to_mat, rotation_angle, to_frame
+from biomimic.tasks.interface import Episodes, StepResult
 from biomimic.tasks.observations import ObsLayout, concat
 from biomimic.tasks.reference import ReferenceFrame, ReferenceTrajectory
 from biomimic.tasks.rewards import RewardScales, RewardWeights, mean_sq, mean_sq_norm, tracking_reward
@@ -169,7 +170,9 @@ class ImitationTask:
             self.device,
             relative=lambda root_quat, p: self._frame(root_quat, p).rel_sites,
         )
-        self.entity = self.body.entity  # the one body of this scene
+        self.entity = self.body.entity  # the one body of this scene, and its one agent
+        self.agent = self.entity.name
+        self.agents = (self.agent,)
         self.joint_qadr = torch.as_tensor(self.entity.joint_q, device=self.device)  # independent hinges/slides
         self.joint_vadr = torch.as_tensor(self.entity.joint_v, device=self.device)
         self.future = torch.as_tensor(cfg.future_steps, device=self.device)
@@ -189,7 +192,9 @@ class ImitationTask:
         self.anchor = torch.zeros(n, 3, device=self.device)  # the reference's horizontal shift (follow_radius)
         self._setup()
         self.obs_layout: ObsLayout | None = None  # set by the first observation
-        self.obs_dim = self.reset().shape[1]
+        self.obs_dim = self.reset()[self.agent].shape[1]
+        self.obs_layouts = {self.agent: self.obs_layout}
+        self.act_dims = {self.agent: self.act_dim}
 
     def _set_ground_variants(self, floor: Floor | None) -> int:
         """Hand the simulator its ground variants (see `ground_variants`); return how many."""
@@ -267,7 +272,7 @@ class ImitationTask:
         self.anchor[ids] = 0.0
         self.prev_rel[ids] = self.ref.at(start - 1, clip).rel_site_pos
 
-    def reset(self, starts: torch.Tensor | None = None) -> torch.Tensor:
+    def reset(self, starts: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Start every environment afresh: at sampled reference states, or with `starts` (one
         frame of the first clip per environment) at those, e.g. to test every phase of a walk."""
         if starts is not None:
@@ -277,7 +282,7 @@ class ImitationTask:
                 raise ConfigError(f"starts must be {self.num_envs} frames in [0, {length}), got {starts.tolist()}")
         self._reset_envs(torch.arange(self.num_envs, device=self.device), starts)
         e = self._entity_state()
-        return self._safe_observe(e, self._sim_frame(e))
+        return {self.agent: self._safe_observe(e, self._sim_frame(e))}
 
     def _entity_state(self) -> EntityState:
         return self.sim.state().entity(self.entity)
@@ -378,8 +383,8 @@ class ImitationTask:
         return (site_dev > self.cfg.site_deviation_threshold) | (root_dev > self.cfg.root_deviation_threshold)
 
     # --- step -----------------------------------------------------------------------------
-    def step(self, action: torch.Tensor):
-        ctrl = (0.5 + 0.5 * action).clamp(0.0, 1.0)
+    def step(self, actions: dict[str, torch.Tensor]) -> StepResult:
+        ctrl = (0.5 + 0.5 * actions[self.agent]).clamp(0.0, 1.0)
         unstable = self.sim.step(ctrl)
         self.prev_action = ctrl
         self.t += 1
@@ -400,27 +405,29 @@ class ImitationTask:
         done = terminated | truncated
         # Observe once per step: before resets only when an episode was truncated (its value is
         # bootstrapped from that final observation), otherwise after them.
-        final_obs = self._safe_observe(s, frame) if truncated.any() else None
-        info = {
-            "final_obs": final_obs,
-            "terms": {k: v.mean() for k, v in terms.items()},
-            "unstable": int(unstable.sum()),
-            "metrics": {  # per environment, for this step
-                "joint_error_deg": torch.rad2deg(errors["qpos"].sqrt()),
-                "joint_velocity_error_deg_s": torch.rad2deg(errors["qvel"].sqrt()),
-                "site_error_cm": 100 * site_dev,
-                "root_error_cm": 100 * root_dev,
-                "muscle_activation": s.act.mean(dim=1) if s.act.shape[1] else ctrl.mean(dim=1),
-            },
-            "episode_return": self.episode_return[done].clone(),
-            "episode_length": self.t[done].clone(),
-            "episode_success": truncated[done].clone(),
+        final_obs = {self.agent: self._safe_observe(s, frame)} if truncated.any() else None
+        metrics = {
+            "joint_error_deg": torch.rad2deg(errors["qpos"].sqrt()),
+            "joint_velocity_error_deg_s": torch.rad2deg(errors["qvel"].sqrt()),
+            "site_error_cm": 100 * site_dev,
+            "root_error_cm": 100 * root_dev,
+            "muscle_activation": s.act.mean(dim=1) if s.act.shape[1] else ctrl.mean(dim=1),
         }
+        episodes = Episodes(self.episode_return[done].clone(), self.t[done].clone(), truncated[done].clone())
         ids = torch.nonzero(done).flatten()
         self.sampler.update(self._start_segment(self.clip[ids], self.start[ids]), terminated[ids])
         if len(ids):
             self._reset_envs(ids)
             s = self._entity_state()
             frame = self._sim_frame(s)
-        obs = self._safe_observe(s, frame)
-        return obs, reward, terminated, truncated, info
+        return StepResult(
+            obs={self.agent: self._safe_observe(s, frame)},
+            reward={self.agent: reward},
+            terminated=terminated,
+            truncated=truncated,
+            final_obs=final_obs,
+            episodes=episodes,
+            terms={k: v.mean() for k, v in terms.items()},
+            metrics=metrics,
+            unstable=unstable.sum(),
+        )

@@ -1,0 +1,55 @@
+"""Policy groups: one learner per agent of a task (its own networks, observation normalizer and
+optimizer), sharing the task's environment steps and episode ends. A frozen group acts but is
+not updated (e.g. a partner held to a fixed policy).
+
+A checkpoint holds every group by agent name with its observation layout. Checkpoints of
+one-agent runs written before groups existed (the shipped `legs22-walk`, `walk-level`,
+`walk-rough`) hold one policy at the top level; they read as that one agent's group.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from biomimic.errors import CheckpointError
+from biomimic.learn.ppo import PPO
+from biomimic.tasks.observations import ObsLayout
+
+
+@dataclass
+class PolicyGroup:
+    agent: str
+    ppo: PPO
+    layout: ObsLayout
+    act_dim: int
+    frozen: bool = False
+
+    def state_dict(self) -> dict:
+        return {
+            "ppo": self.ppo.state_dict(),
+            "obs_layout": self.layout.to_json(),
+            "obs_dim": self.layout.size,
+            "act_dim": self.act_dim,
+        }
+
+
+def saved_groups(state: dict, agents: tuple[str, ...]) -> dict[str, dict]:
+    """Each agent's saved policy (`ppo`, `obs_layout` or `obs_dim`, `act_dim`) in a checkpoint.
+    A checkpoint of one policy (older, or of a one-agent run) fits a one-agent task whatever its
+    agent is called."""
+    groups = state.get("groups")
+    if groups is None:
+        groups = {"": {k: state[k] for k in ("ppo", "obs_layout", "obs_dim", "act_dim") if k in state}}
+    if len(groups) == 1 and len(agents) == 1:
+        return {agents[0]: next(iter(groups.values()))}
+    missing = [a for a in agents if a not in groups]
+    if missing:
+        raise CheckpointError(f"the checkpoint has policies for {sorted(groups)}, not for the agents {missing}")
+    return {a: groups[a] for a in agents}
+
+
+def act_deterministic(groups: dict[str, PPO], obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Every agent's mean action (evaluation, playback)."""
+    return {agent: ppo.act_deterministic(obs[agent]) for agent, ppo in groups.items()}
