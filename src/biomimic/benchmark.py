@@ -19,6 +19,7 @@ from biomimic.bodies import load_body
 from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig, Trainer
 from biomimic.motion.library import BUNDLED
+from biomimic.sim.threads import torch_threads
 from biomimic.tasks.imitation import ImitationConfig
 from biomimic.tasks.registry import make_task
 
@@ -71,7 +72,9 @@ class _Env:
         self.gen = torch.Generator().manual_seed(0)
 
     def __call__(self) -> None:
-        self.task.step({self.task.agent: torch.rand(self.task.num_envs, self.task.act_dim, generator=self.gen) * 2 - 1})
+        action = torch.rand(self.task.num_envs, self.task.act_dim, generator=self.gen) * 2 - 1
+        with torch_threads(1):  # as the trainer's rollouts run it
+            self.task.step({self.task.agent: action})
 
 
 class _Train:

@@ -48,16 +48,24 @@ def test_optional_slope_rises_after_the_flat_start():
 
 def test_a_ground_variant_is_the_model_compiled_on_that_ground():
     import pytest
+    import torch
 
-    from biomimic.bodies import ground_variant
+    from biomimic.bodies import terrain_heights
+    from biomimic.sim import MujocoCPUSimulator
+    from biomimic.sim.base import GroundVariants
 
-    base = load_body("legs22", RoughTerrain(seed=0)).model
+    body = load_body("legs22", RoughTerrain(seed=0))
+    base = body.model
     compiled = load_body("legs22", RoughTerrain(seed=5)).model
-    variant = ground_variant(base, RoughTerrain(seed=5), friction=0.7)
+    variants = GroundVariants(terrain_heights(base, RoughTerrain(seed=5))[None], np.array([0.7]))
+    sim = MujocoCPUSimulator(base, 2, body.control_substeps, body.mimic_site_ids, nthread=1)
+    sim.set_ground_variants(variants)
+    sim.assign_variants(torch.tensor([1]), torch.tensor([0]))
+    variant = sim.batch.get_model(1)
     np.testing.assert_array_equal(variant.hfield_data, compiled.hfield_data)
     assert not np.array_equal(base.hfield_data, compiled.hfield_data)  # the base is left as it was
     assert (variant.geom_friction[:, 0] == 0.7).all() and (base.geom_friction[:, 0] == 1.0).all()
     with pytest.raises(ValueError, match="high"):
-        ground_variant(base, RoughTerrain(seed=5, max_height=0.04))
+        terrain_heights(base, RoughTerrain(seed=5, max_height=0.04))
     with pytest.raises(ValueError, match="height field"):
-        ground_variant(load_body("legs22").model, RoughTerrain(seed=5))
+        terrain_heights(load_body("legs22").model, RoughTerrain(seed=5))

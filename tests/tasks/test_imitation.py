@@ -3,13 +3,13 @@ import pytest
 import torch
 
 from biomimic.errors import ConfigError
-from biomimic.tasks import ImitationConfig, ImitationTask
+from biomimic.tasks import ImitationConfig, make_task
 from biomimic.tasks.interface import StepResult
 
 
 @pytest.fixture(scope="module")
 def task():
-    return ImitationTask(ImitationConfig(num_envs=6, nthread=2, max_episode_steps=50, seed=1))
+    return make_task(ImitationConfig(num_envs=6, nthread=2, max_episode_steps=50, seed=1))
 
 
 def _step(task, action):
@@ -63,7 +63,7 @@ def test_terminates_when_the_body_leaves_the_reference(task):
 
 
 def test_truncates_at_max_episode_steps():
-    task = ImitationTask(
+    task = make_task(
         ImitationConfig(
             num_envs=2, nthread=2, max_episode_steps=3, site_deviation_threshold=10.0, root_deviation_threshold=10.0
         )
@@ -91,7 +91,7 @@ def test_ground_variants_give_episodes_their_own_terrain_and_friction():
     from biomimic.errors import ConfigError
 
     cfg = ImitationConfig(num_envs=6, nthread=1, terrain="rough", ground_variants=3, friction_range=(0.5, 1.2))
-    task = ImitationTask(cfg)
+    task = make_task(cfg)
     task.reset()
     batch = task.sim.batch
     models = [batch.get_model(i) for i in range(6)]
@@ -110,7 +110,7 @@ def test_ground_variants_give_episodes_their_own_terrain_and_friction():
         _step(task, torch.zeros(6, task.act_dim))
     assert torch.isfinite(task.sim.state().qpos).all()
     with pytest.raises(ConfigError, match="friction_range"):
-        ImitationTask(ImitationConfig(num_envs=2, nthread=1, friction_range=(1.0,)))
+        make_task(ImitationConfig(num_envs=2, nthread=1, friction_range=(1.0,)))
 
 
 def test_slippery_ground_slides_the_feet_more():
@@ -118,7 +118,7 @@ def test_slippery_ground_slides_the_feet_more():
     further over low-friction ground."""
     slide = []
     for mu in (0.05, 1.5):
-        task = ImitationTask(ImitationConfig(num_envs=4, nthread=1, friction_range=(mu, mu)))
+        task = make_task(ImitationConfig(num_envs=4, nthread=1, friction_range=(mu, mu)))
         task.reset()
         x0 = task.sim.state().site_pos[:, 1:, 0].clone()  # the leg sites
         for _ in range(20):
@@ -134,7 +134,7 @@ def test_follow_radius_pulls_the_reference_along_with_a_lagging_body():
     from types import SimpleNamespace
 
     for radius in (0.0, 0.2):
-        task = ImitationTask(ImitationConfig(num_envs=3, nthread=1, follow_radius=radius))
+        task = make_task(ImitationConfig(num_envs=3, nthread=1, follow_radius=radius))
         task.reset()
         ref = task.ref.at(task.start + task.t, task.clip)
         lag = torch.tensor([[0.0, 0.0], [-0.1, 0.0], [-1.0, 0.5]])  # within the radius, and far behind
@@ -155,13 +155,13 @@ def test_follow_radius_pulls_the_reference_along_with_a_lagging_body():
     from biomimic.errors import ConfigError
 
     with pytest.raises(ConfigError, match="follow_radius"):
-        ImitationTask(ImitationConfig(num_envs=2, nthread=1, follow_radius=-0.1))
+        make_task(ImitationConfig(num_envs=2, nthread=1, follow_radius=-0.1))
 
 
 def test_start_segments_send_episodes_where_they_fail():
     """With the walk's start frames in four parts, episodes that ended early from the third part
     make that part come up most; finished episodes update the part they started in."""
-    task = ImitationTask(ImitationConfig(num_envs=64, nthread=2, max_episode_steps=1, seed=0, start_segments=4))
+    task = make_task(ImitationConfig(num_envs=64, nthread=2, max_episode_steps=1, seed=0, start_segments=4))
     span = int(task._start_span(torch.zeros(1, dtype=torch.long)))
     for _ in range(60):
         task.sampler.update(torch.tensor([0, 1, 2, 3]), torch.tensor([False, False, True, False]))
@@ -181,7 +181,7 @@ def test_start_segments_send_episodes_where_they_fail():
 
 def test_start_segments_must_be_positive():
     with pytest.raises(ConfigError, match="start_segments"):
-        ImitationTask(ImitationConfig(num_envs=2, start_segments=0))
+        make_task(ImitationConfig(num_envs=2, start_segments=0))
 
 
 def test_reset_at_given_start_frames(task):

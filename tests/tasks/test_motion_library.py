@@ -6,7 +6,8 @@ import torch
 from biomimic.motion.dataset import DatasetConfig, retarget_dataset
 from biomimic.motion.synthetic import write_clips
 from biomimic.runs import load_checkpoint
-from biomimic.tasks.imitation import ImitationConfig, ImitationTask
+from biomimic.tasks.imitation import ImitationConfig
+from biomimic.tasks.registry import make_task
 from biomimic.tasks.sampling import ClipSampler
 
 
@@ -31,7 +32,7 @@ def test_imitation_task_trains_on_a_motion_library(tmp_path):
     write_clips(tmp_path / "src", "legs22", 4, seconds=1.5, fps=100.0)
     retarget_dataset(tmp_path / "src", tmp_path / "lib", DatasetConfig(workers=1, test_fraction=0.0), progress=False)
     cfg = ImitationConfig(motion=str(tmp_path / "lib"), num_envs=16, nthread=1)
-    task = ImitationTask(cfg)
+    task = make_task(cfg)
     assert task.ref.num_clips == 4 and not task.ref.cyclic
     assert len(set(task.clip.tolist())) > 1  # episodes start on different clips
     # Each environment's reference is its own clip's: the root starts where that clip is.

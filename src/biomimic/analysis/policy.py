@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import os
 from pathlib import Path
 
 import torch
@@ -42,5 +41,5 @@ def load_policy(
         ppo.load_state_dict(saved["ppo"])
         ppo.agent.eval()
         policies[agent] = ppo
-    torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)
+    torch.set_num_threads(1)  # playback: small tensors beside the physics threads (sim/threads.py)
     return cfg, task, policies

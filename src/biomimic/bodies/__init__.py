@@ -1,7 +1,7 @@
 """Embodiments and the scenes they are simulated in."""
 
 from biomimic.bodies.registry import BODIES, BodyInfo, body_info
-from biomimic.bodies.scene import Body, Floor, RoughTerrain, build_spec, compile_spec, ground_variant, load_body
+from biomimic.bodies.scene import Body, Floor, RoughTerrain, build_spec, compile_spec, load_body, terrain_heights
 
 __all__ = [
     "BODIES",
@@ -12,6 +12,6 @@ __all__ = [
     "body_info",
     "build_spec",
     "compile_spec",
-    "ground_variant",
+    "terrain_heights",
     "load_body",
 ]

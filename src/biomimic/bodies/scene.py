@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import functools
 import warnings
 from dataclasses import dataclass
@@ -264,22 +263,14 @@ def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
         return spec.compile()
 
 
-def ground_variant(model: mujoco.MjModel, floor: Floor, friction: float | None = None) -> mujoco.MjModel:
-    """A copy of `model` standing on `floor`: the terrain's heights written into the height field
-    of a model compiled with a terrain of the same size, and, given `friction`, the sliding
-    friction of every geom (a contact takes the larger of its two geoms' values, so every contact
-    gets it). Copying is cheaper than compiling again, and the copy gives MjData the same layout,
-    so one batch can run environments on different grounds."""
-    out = copy.copy(model)
-    if isinstance(floor, RoughTerrain):
-        hid = mujoco.mj_name2id(out, mujoco.mjtObj.mjOBJ_HFIELD, "terrain")
-        heights = floor.heights()
-        if hid < 0 or heights.shape != (out.hfield_nrow[hid], out.hfield_ncol[hid]):
-            raise ValueError(f"the model has no height field of this terrain's size {heights.shape}")
-        if not np.isclose(out.hfield_size[hid, 2], floor.top):
-            raise ValueError(f"the model's terrain is {out.hfield_size[hid, 2]:.3f} m high, this one {floor.top:.3f} m")
-        adr = out.hfield_adr[hid]
-        out.hfield_data[adr : adr + heights.size] = heights.ravel()
-    if friction is not None:
-        out.geom_friction[:, 0] = friction
-    return out
+def terrain_heights(model: mujoco.MjModel, floor: RoughTerrain) -> np.ndarray:
+    """`floor`'s heights for the model's height field (normalized to its elevation scale), for
+    a ground variant (`sim.base.GroundVariants`): the model must have been compiled with a
+    terrain of the same size and top, so that only the heights differ."""
+    hid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, "terrain")
+    heights = floor.heights()
+    if hid < 0 or heights.shape != (model.hfield_nrow[hid], model.hfield_ncol[hid]):
+        raise ValueError(f"the model has no height field of this terrain's size {heights.shape}")
+    if not np.isclose(model.hfield_size[hid, 2], floor.top):
+        raise ValueError(f"the model's terrain is {model.hfield_size[hid, 2]:.3f} m high, this one {floor.top:.3f} m")
+    return heights

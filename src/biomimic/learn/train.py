@@ -26,6 +26,7 @@ from biomimic.faults import crash_point
 from biomimic.learn.groups import PolicyGroup, saved_groups
 from biomimic.learn.ppo import PPO, PPOConfig, Rollout
 from biomimic.learn.widen import widen_inputs
+from biomimic.sim.threads import torch_threads
 from biomimic.tasks.imitation import ImitationConfig
 from biomimic.tasks.interface import VecTask
 from biomimic.tasks.observations import checkpoint_layout, column_map
@@ -42,7 +43,8 @@ class TrainConfig:
     checkpoint_every: int = 10
     """Write a checkpoint every this many PPO iterations (and at the end)."""
     torch_threads: int = 0
-    """PyTorch CPU threads (0: all cores). Physics and networks take turns, so both can use every core."""
+    """PyTorch CPU threads for the PPO update (0: all cores). Rollouts run torch on one thread,
+    beside the simulator's threads (see `sim/threads.py`)."""
     progress: bool = True
     init_from: str = ""
     """Start from the latest checkpoint of this run folder or shipped policy (policy, value,
@@ -218,7 +220,8 @@ class Trainer:
         stats = {"returns": [], "lengths": [], "success": [], "unstable": zero, "metrics": {}}
         for group in self.groups.values():
             group.ppo.set_progress(self.global_step / self.cfg.ppo.total_steps)
-        rollouts, obs, last_values = self._collect(obs, stats)
+        with torch_threads(1):  # small tensors beside the physics threads (sim/threads.py)
+            rollouts, obs, last_values = self._collect(obs, stats)
         crash_point("collected")
         t1 = time.perf_counter()
         losses = {}

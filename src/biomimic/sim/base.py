@@ -6,7 +6,6 @@ MuJoCo, so a GPU backend that fills the same `SimState` on its device runs the s
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -115,6 +114,24 @@ class EntityState(RootViews):
     root_v: int | None  # free root: linear velocity (world) at root_v..+3, angular (local) after it
 
 
+@dataclass(frozen=True)
+class GroundVariants:
+    """Grounds environments can stand on, as data each backend applies in its own way (the CPU
+    backend keeps a model copy per variant; a GPU backend writes batched model fields). Variant
+    k has height field `heights[k]` (the scene's terrain `terrain`, normalized to its elevation
+    scale) and sliding friction `friction[k]` on every geom; None keeps the scene's own."""
+
+    heights: np.ndarray | None = None  # (K, nrow, ncol) in [0, 1]
+    friction: np.ndarray | None = None  # (K,)
+
+    @property
+    def count(self) -> int:
+        counts = {len(a) for a in (self.heights, self.friction) if a is not None}
+        if len(counts) != 1:
+            raise ValueError(f"ground variants need heights and/or frictions for the same count, got {counts}")
+        return counts.pop()
+
+
 class Simulator(Protocol):
     num_envs: int
     device: torch.device
@@ -125,9 +142,9 @@ class Simulator(Protocol):
     ) -> None:
         """Put environments `env_ids` into the given states (and recompute derived quantities)."""
 
-    def set_variants(self, models: Sequence) -> None:
-        """Models that environments can run on instead of the simulator's own: variants of it
-        with other parameters but the same layout (e.g. other terrain heights or friction)."""
+    def set_ground_variants(self, variants: GroundVariants) -> None:
+        """The grounds environments can run on instead of the scene's own (terrain heights,
+        friction); every environment starts on variant 0."""
 
     def assign_variants(self, env_ids: torch.Tensor, variant_ids: torch.Tensor) -> None:
         """Run environments `env_ids` on these variants from their next step on."""

@@ -6,15 +6,15 @@ only copies the batched arrays in and out, so nothing in a step loops over envir
 
 from __future__ import annotations
 
+import copy
 import os
-from collections.abc import Sequence
 
 import mujoco
 import mujoco.batch
 import numpy as np
 import torch
 
-from biomimic.sim.base import SimState
+from biomimic.sim.base import GroundVariants, SimState
 
 
 class MujocoCPUSimulator:
@@ -67,7 +67,7 @@ class MujocoCPUSimulator:
             )
         }
         self.batch.reset()
-        self._variants = np.empty(0, dtype=object)  # ground variants (set_variants), if any
+        self._variants = np.empty(0, dtype=object)  # ground variants (set_ground_variants), if any
         self._state: SimState | None = None
         self._stale: np.ndarray | None = None  # rows of _state that a reset made out of date
 
@@ -91,15 +91,31 @@ class MujocoCPUSimulator:
         if self._state is not None:  # after a reset only those rows changed
             self._stale = ids if self._stale is None else np.union1d(self._stale, ids)
 
-    def set_variants(self, models: Sequence[mujoco.MjModel]) -> None:
+    def set_ground_variants(self, variants: GroundVariants) -> None:
+        """A copy of the model per variant: copying is cheaper than compiling again, and a copy
+        keeps MjData's layout, so one batch can run environments on different grounds."""
+        models = [self._ground_model(variants, k) for k in range(variants.count)]
         self._variants = np.empty(len(models), dtype=object)
         self._variants[:] = list(models)
         self._env_models = np.repeat(self._variants[:1], self.num_envs)
         self.batch.set_models(list(self._env_models))
 
+    def _ground_model(self, variants: GroundVariants, k: int) -> mujoco.MjModel:
+        out = copy.copy(self.model)
+        if variants.heights is not None:
+            hid = mujoco.mj_name2id(out, mujoco.mjtObj.mjOBJ_HFIELD, "terrain")
+            heights = np.asarray(variants.heights[k])
+            if hid < 0 or heights.shape != (out.hfield_nrow[hid], out.hfield_ncol[hid]):
+                raise ValueError(f"the model has no height field 'terrain' of this variant's size {heights.shape}")
+            adr = out.hfield_adr[hid]
+            out.hfield_data[adr : adr + heights.size] = heights.ravel()
+        if variants.friction is not None:
+            out.geom_friction[:, 0] = float(variants.friction[k])
+        return out
+
     def assign_variants(self, env_ids: torch.Tensor, variant_ids: torch.Tensor) -> None:
         if not len(self._variants):
-            raise ValueError("assign_variants before set_variants: there are no variants to run on")
+            raise ValueError("assign_variants before set_ground_variants: there are no variants to run on")
         self._env_models[env_ids.cpu().numpy()] = self._variants[variant_ids.cpu().numpy()]
         self.batch.set_models(list(self._env_models))  # model pointers only: cheap
 

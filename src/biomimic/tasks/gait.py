@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import torch
 
+from biomimic.bodies import Body
 from biomimic.errors import ConfigError
+from biomimic.sim import Simulator
 from biomimic.sim.base import EntityState
 from biomimic.tasks.geometry import to_frame
 from biomimic.tasks.imitation import Frame, ImitationConfig, ImitationTask
@@ -42,7 +44,7 @@ def quat_error(q_sim: torch.Tensor, q_ref: torch.Tensor) -> torch.Tensor:
 
 
 class GaitTask(ImitationTask):
-    def __init__(self, cfg: ImitationConfig, **kwargs):
+    def __init__(self, cfg: ImitationConfig, body: Body, sim: Simulator):
         if cfg.gait.recipe not in RECIPES:
             raise ConfigError(f"gait recipe must be one of {RECIPES}, got {cfg.gait.recipe!r}")
         g = cfg.gait
@@ -61,7 +63,7 @@ class GaitTask(ImitationTask):
             )
         self.recipe = cfg.gait.recipe
         self._prev_root_vel = None
-        super().__init__(cfg, **kwargs)
+        super().__init__(cfg, body, sim)
 
     def _setup(self) -> None:
         """Indices and constants, once the body and reference exist."""

@@ -18,12 +18,13 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from biomimic.bodies import Body, load_body
-from biomimic.bodies.scene import Floor, RoughTerrain, ground_variant
+from biomimic.bodies import Body
+from biomimic.bodies.scene import Floor, RoughTerrain, terrain_heights
 from biomimic.errors import ConfigError
 from biomimic.motion.library import load_motions
-from biomimic.sim import MujocoCPUSimulator, Simulator
-from biomimic.sim.base import EntityState
+from biomimic.sim import Simulator
+from biomimic.sim.base import EntityState, GroundVariants
+from biomimic.sim.factory import Backend
 from biomimic.tasks.geometry import heading_rotation, quat_to_mat, rotation_angle, to_frame
 from biomimic.tasks.interface import Episodes, StepResult
 from biomimic.tasks.observations import ObsLayout, concat
@@ -101,6 +102,10 @@ class ImitationConfig:
     place on the floor, so a body that walks a little slower than the reference is not pushed off
     the states it trained on over a long walk. 0: the reference stays where it is."""
     num_envs: int = 128
+    backend: Backend = "mujoco_cpu"
+    """Simulator backend (`sim/factory.py`)."""
+    device: str = "cpu"
+    """Torch device of the simulator's state and the task's tensors."""
     nthread: int = 0
     """MuJoCo threads (0: all cores)."""
     future_steps: tuple[int, ...] = (1, 4, 10)
@@ -126,6 +131,12 @@ def terrain_floor(terrain: str, height: float, seed: int, slope: float = 0.0) ->
     raise ConfigError(f"terrain must be 'level' or 'rough', got {terrain!r}")
 
 
+# What each reference lookup reads (`ReferenceTrajectory.at`): the frame a step is scored on,
+# and the frames ahead the policy sees.
+STEP_FIELDS = ("qpos", "rel_site_pos", "root_site_pos", "qvel", "rel_site_vel", "site_mat")
+FUTURE_FIELDS = ("qpos", "rel_site_pos", "root_site_pos")
+
+
 class Frame(NamedTuple):
     root: torch.Tensor  # (N, 3)
     root_mat: torch.Tensor  # (N, 3, 3) root orientation
@@ -133,27 +144,34 @@ class Frame(NamedTuple):
     rel_sites: torch.Tensor  # (N, S, 3) sites relative to the root, in the heading frame
 
 
+def check_imitation_config(cfg: ImitationConfig) -> None:
+    """Settings with no meaning, named before a scene is compiled."""
+    if cfg.num_envs < 1:
+        raise ConfigError(f"num_envs must be at least 1, got {cfg.num_envs}")
+    mu = cfg.friction_range
+    if mu and not (len(mu) == 2 and 0 < mu[0] <= mu[1]):
+        raise ConfigError(f"friction_range must be (low, high) with 0 < low <= high, got {cfg.friction_range}")
+    if cfg.follow_radius < 0:
+        raise ConfigError(f"follow_radius must be >= 0 (0: off), got {cfg.follow_radius}")
+    if cfg.ground_variants < 1:
+        raise ConfigError(f"ground_variants must be at least 1, got {cfg.ground_variants}")
+    if cfg.start_segments < 1:
+        raise ConfigError(f"start_segments must be at least 1, got {cfg.start_segments}")
+    terrain_floor(cfg.terrain, cfg.terrain_height, cfg.terrain_seed, cfg.terrain_slope)
+
+
 class ImitationTask:
-    def __init__(self, cfg: ImitationConfig, sim: Simulator | None = None, body: Body | None = None):
+    """`body`: the scene's one body, compiled on the config's ground; `sim`: the simulator over
+    it, from the backend factory (`tasks.registry.make_task` builds both: a task never
+    constructs its simulator)."""
+
+    def __init__(self, cfg: ImitationConfig, body: Body, sim: Simulator):
+        check_imitation_config(cfg)
         self.cfg = cfg
-        if cfg.num_envs < 1:
-            raise ConfigError(f"num_envs must be at least 1, got {cfg.num_envs}")
-        mu = cfg.friction_range
-        if mu and not (len(mu) == 2 and 0 < mu[0] <= mu[1]):
-            raise ConfigError(f"friction_range must be (low, high) with 0 < low <= high, got {cfg.friction_range}")
-        if cfg.follow_radius < 0:
-            raise ConfigError(f"follow_radius must be >= 0 (0: off), got {cfg.follow_radius}")
         floor = terrain_floor(cfg.terrain, cfg.terrain_height, cfg.terrain_seed, cfg.terrain_slope)
-        self.body = body or load_body(cfg.body, floor)
+        self.body = body
         model = self.body.model
-        self.sim = sim or MujocoCPUSimulator(
-            model,
-            cfg.num_envs,
-            self.body.control_substeps,
-            self.body.mimic_site_ids,
-            nthread=cfg.nthread,
-            foot_sensor_adr=self.body.foot_sensor_adr,
-        )
+        self.sim = sim
         self.num_envs = self.sim.num_envs
         self.device = self.sim.device
         self.num_variants = self._set_ground_variants(floor)
@@ -178,8 +196,6 @@ class ImitationTask:
         self.future = torch.as_tensor(cfg.future_steps, device=self.device)
         self.act_dim = self.entity.num_actuators
         self.generator = torch.Generator(device="cpu").manual_seed(cfg.seed)
-        if cfg.start_segments < 1:
-            raise ConfigError(f"start_segments must be at least 1, got {cfg.start_segments}")
         self.segments = cfg.start_segments
         self.sampler = ClipSampler(self.ref.num_clips * self.segments, cfg.sampling, generator=self.generator)
         n = self.num_envs
@@ -197,20 +213,20 @@ class ImitationTask:
         self.act_dims = {self.agent: self.act_dim}
 
     def _set_ground_variants(self, floor: Floor | None) -> int:
-        """Hand the simulator its ground variants (see `ground_variants`); return how many."""
+        """Hand the simulator its ground variants as data (see `ground_variants`); return how many."""
         cfg = self.cfg
-        if cfg.ground_variants < 1:
-            raise ConfigError(f"ground_variants must be at least 1, got {cfg.ground_variants}")
         if cfg.ground_variants == 1 and not cfg.friction_range:
             return 1
         rng = np.random.default_rng(cfg.seed)
-        models = []
+        heights, friction = [], []
         for k in range(cfg.ground_variants):
-            ground = dataclasses.replace(floor, seed=cfg.terrain_seed + k) if isinstance(floor, RoughTerrain) else floor
-            mu = float(rng.uniform(*cfg.friction_range)) if cfg.friction_range else None
-            models.append(ground_variant(self.body.model, ground or Floor(), mu))
-        self.sim.set_variants(models)
-        return len(models)
+            if isinstance(floor, RoughTerrain):
+                heights.append(terrain_heights(self.body.model, dataclasses.replace(floor, seed=cfg.terrain_seed + k)))
+            if cfg.friction_range:
+                friction.append(float(rng.uniform(*cfg.friction_range)))
+        variants = GroundVariants(np.stack(heights) if heights else None, np.array(friction) if friction else None)
+        self.sim.set_ground_variants(variants)
+        return variants.count
 
     def _setup(self) -> None:
         """Hook for subclasses: runs once the body, simulator and reference exist, before the first reset."""
@@ -256,7 +272,7 @@ class ImitationTask:
             clip, start = self._sample_starts(len(ids))
         else:
             clip, start = torch.zeros_like(starts), starts
-        frame = self.ref.at(start, clip)
+        frame = self.ref.at(start, clip, ("qpos", "qvel"))
         if self.num_variants > 1:
             if len(ids) == self.num_envs:  # a full reset: environment i on variant i % K
                 variants = torch.arange(self.num_envs, device=self.device) % self.num_variants
@@ -270,7 +286,7 @@ class ImitationTask:
         self.prev_action[ids] = 0.0
         self.episode_return[ids] = 0.0
         self.anchor[ids] = 0.0
-        self.prev_rel[ids] = self.ref.at(start - 1, clip).rel_site_pos
+        self.prev_rel[ids] = self.ref.at(start - 1, clip, ("rel_site_pos",)).rel_site_pos
 
     def reset(self, starts: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Start every environment afresh: at sampled reference states, or with `starts` (one
@@ -311,7 +327,7 @@ class ImitationTask:
             ("muscle_activation", s.act),
         ]
         frames = self.start.unsqueeze(1) + self.t.unsqueeze(1) + self.future.unsqueeze(0)
-        fut = self._anchored(self.ref.at(frames, self.clip.unsqueeze(1)))  # (N, K)
+        fut = self._anchored(self.ref.at(frames, self.clip.unsqueeze(1), FUTURE_FIELDS))  # (N, K)
         ref_root_local = to_frame(heading, fut.root_site_pos - root.unsqueeze(1))
         parts += [
             ("ref_site_pos", fut.rel_site_pos.flatten(1)),
@@ -339,9 +355,10 @@ class ImitationTask:
         shift = self.anchor.view(self.num_envs, *([1] * (ref.root_site_pos.dim() - 2)), 3)
         qpos = ref.qpos.clone()
         qpos[..., ref.root_q : ref.root_q + 3] += shift
-        return dataclasses.replace(
-            ref, qpos=qpos, root_site_pos=ref.root_site_pos + shift, site_pos=ref.site_pos + shift.unsqueeze(-2)
-        )
+        moved = {"qpos": qpos, "root_site_pos": ref.root_site_pos + shift}
+        if ref.site_pos is not None:
+            moved["site_pos"] = ref.site_pos + shift.unsqueeze(-2)
+        return dataclasses.replace(ref, **moved)
 
     def _follow(self, s: EntityState, ref: ReferenceFrame) -> ReferenceFrame:
         """Move the anchors so no pelvis is further than follow_radius from its reference's
@@ -390,7 +407,7 @@ class ImitationTask:
         self.t += 1
         s = self._entity_state()
         frame = self._sim_frame(s)
-        ref = self._follow(s, self.ref.at(self.start + self.t, self.clip))
+        ref = self._follow(s, self.ref.at(self.start + self.t, self.clip, STEP_FIELDS))
         errors, site_dev, root_dev = self._errors(s, frame, ref)
         reward, terms = self._reward(s, frame, ref, errors)
         failed = self._failed(s, site_dev, root_dev)

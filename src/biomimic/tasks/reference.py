@@ -20,14 +20,19 @@ class ReferenceFrame(RootViews):
     """Reference values for a batch of (environment, frame) lookups; leading dims as the index."""
 
     qpos: torch.Tensor
-    qvel: torch.Tensor
-    site_pos: torch.Tensor
-    site_mat: torch.Tensor
-    rel_site_pos: torch.Tensor  # relative to the root, in the reference's heading frame
-    rel_site_vel: torch.Tensor
-    root_site_pos: torch.Tensor  # the root's tracked site (the first mimic site)
+    # The fields a lookup asked for (`ReferenceTrajectory.at(..., fields)`); the others are None.
+    rel_site_pos: torch.Tensor | None = None  # relative to the root, in the reference's heading frame
+    root_site_pos: torch.Tensor | None = None  # the root's tracked site (the first mimic site)
+    qvel: torch.Tensor | None = None
+    rel_site_vel: torch.Tensor | None = None
+    site_mat: torch.Tensor | None = None
+    site_pos: torch.Tensor | None = None
     root_q: int | None = None
     root_v: int | None = None
+
+
+# Packed in this order, so that the fields most lookups need are a leading block of columns.
+FIELDS = ("qpos", "rel_site_pos", "root_site_pos", "qvel", "rel_site_vel", "site_mat", "site_pos")
 
 
 class ReferenceTrajectory:
@@ -70,15 +75,16 @@ class ReferenceTrajectory:
         self.first = torch.cumsum(self.lengths, 0) - self.lengths
         self.cyclic_clips = torch.as_tensor(cyclic, dtype=torch.bool, device=device)
         self.loop_offsets = as_t(np.stack(offsets))
-        self._shapes = {k: v.shape[1:] for k, v in rows[0].items()}
-        self._table = torch.cat([torch.cat([v.reshape(v.shape[0], -1) for v in r.values()], dim=1) for r in rows])
+        self._shapes = {k: rows[0][k].shape[1:] for k in FIELDS}
+        self._table = torch.cat([torch.cat([r[k].reshape(r[k].shape[0], -1) for k in FIELDS], dim=1) for r in rows])
+        self._any_cyclic = bool(self.cyclic_clips.any())
 
     def mean_root_height(self) -> float:
         """Mean root height over every frame of every clip: the standing height that fall
         thresholds are fractions of."""
         clip = torch.repeat_interleave(torch.arange(len(self.lengths), device=self.lengths.device), self.lengths)
         local = torch.arange(len(clip), device=clip.device) - self.first[clip]
-        return float(self.at(local, clip).root_height.mean())
+        return float(self.at(local, clip, ("qpos",)).root_height.mean())
 
     # Single-clip views, for code that tracks one motion.
     @property
@@ -111,23 +117,31 @@ class ReferenceTrajectory:
             "root_site_pos": root_site_pos,
         }
 
-    def at(self, frame: torch.Tensor, clip: torch.Tensor | None = None) -> ReferenceFrame:
-        """Reference values at `frame` of `clip` (broadcast to `frame`'s shape; default clip 0)."""
+    def at(
+        self, frame: torch.Tensor, clip: torch.Tensor | None = None, fields: tuple[str, ...] = FIELDS
+    ) -> ReferenceFrame:
+        """Reference values at `frame` of `clip` (broadcast to `frame`'s shape; default clip 0).
+        Only `fields` are read (one gather of the leading columns that hold them); this runs
+        several times every step."""
         clip = torch.zeros_like(frame) if clip is None else clip.expand_as(frame)
         length = self.lengths[clip]
         cyclic = self.cyclic_clips[clip]
         local = torch.where(cyclic, torch.remainder(frame, length), torch.minimum(frame.clamp_min(0), length - 1))
-        rows = self._table[self.first[clip] + local]
+        last = max(FIELDS.index(f) for f in fields)
+        width = sum(self._shapes[f].numel() for f in FIELDS[: last + 1])
+        rows = self._table[:, :width][self.first[clip] + local]
         out, col = {}, 0
-        for name, shape in self._shapes.items():
-            width = shape.numel()
-            out[name] = rows[..., col : col + width].reshape(frame.shape + shape)
-            col += width
-        if self.free_root and bool(self.cyclic_clips.any()):
+        for name in FIELDS[: last + 1]:
+            shape = self._shapes[name]
+            if name in fields or name == "qpos":
+                out[name] = rows[..., col : col + shape.numel()].reshape(frame.shape + shape)
+            col += shape.numel()
+        if self.free_root and self._any_cyclic:
             laps = torch.where(cyclic, torch.div(frame, length, rounding_mode="floor"), torch.zeros_like(frame))
             shift = laps.unsqueeze(-1) * self.loop_offsets[clip]
             q, r = out["qpos"], self.root_q
             out["qpos"] = torch.cat([q[..., :r], q[..., r : r + 3] + shift, q[..., r + 3 :]], dim=-1)
-            out["site_pos"] = out["site_pos"] + shift.unsqueeze(-2)
-            out["root_site_pos"] = out["root_site_pos"] + shift
+            for name, moved in (("site_pos", shift.unsqueeze(-2)), ("root_site_pos", shift)):
+                if name in out:
+                    out[name] = out[name] + moved
         return ReferenceFrame(**out, root_q=self.root_q, root_v=self.root_v)

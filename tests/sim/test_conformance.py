@@ -1,0 +1,137 @@
+"""The backend conformance suite: what every simulator backend must do, run on each one the
+factory makes (`sim/factory.py` BACKENDS). A new backend is done when this file passes on it."""
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from biomimic.sim.factory import BACKENDS, make_simulator
+
+
+def _poison_cpu(sim, env: int) -> None:
+    sim._qvel[env, 8] = np.nan  # what a diverging integration leaves behind
+
+
+# Each backend's way to make one environment's state diverge (its arrays are its own).
+POISON = {"mujoco_cpu": _poison_cpu}
+
+
+@pytest.fixture(params=BACKENDS)
+def backend(request):
+    return request.param
+
+
+def _make(backend, body, n=4, nthread=2):
+    return make_simulator(backend, body.model, n, body.control_substeps, body.mimic_site_ids, body.foot_sensor_adr,
+                          nthread=nthread)  # fmt: skip
+
+
+def _rollout(backend, body, seed):
+    sim = _make(backend, body)
+    gen = torch.Generator().manual_seed(seed)
+    for _ in range(10):
+        sim.step(torch.rand(sim.num_envs, body.model.nu, generator=gen))
+    return sim.state()
+
+
+def test_deterministic_for_a_seed(backend, legs22):
+    a, b = _rollout(backend, legs22, 3), _rollout(backend, legs22, 3)
+    torch.testing.assert_close(a.qpos, b.qpos, rtol=0, atol=0)
+    torch.testing.assert_close(a.muscle_force, b.muscle_force, rtol=0, atol=0)
+    c = _rollout(backend, legs22, 4)
+    assert not torch.equal(a.qpos, c.qpos)
+
+
+def test_batched_state_shapes(backend, legs22):
+    sim = _make(backend, legs22, 3)
+    s = sim.state()
+    m = legs22.model
+    assert s.qpos.shape == (3, m.nq) and s.qvel.shape == (3, m.nv) and s.act.shape == (3, m.na)
+    assert s.site_pos.shape == (3, 9, 3) and s.site_mat.shape == (3, 9, 3, 3)
+    assert s.muscle_length.shape == s.muscle_force.shape == (3, m.nu)
+    assert s.sensordata.shape == (3, m.nsensordata)
+
+
+def test_reset_sets_given_states(backend, legs22, walk):
+    sim = _make(backend, legs22)
+    ids = torch.tensor([1, 3])
+    q = torch.as_tensor(walk.qpos[[10, 50]], dtype=torch.float32)
+    v = torch.as_tensor(walk.qvel[[10, 50]], dtype=torch.float32)
+    sim.reset(ids, q, v)
+    s = sim.state()
+    torch.testing.assert_close(s.qpos[ids], q, atol=1e-6, rtol=0)
+    torch.testing.assert_close(s.qvel[ids], v, atol=1e-5, rtol=0)
+    # Site positions are recomputed for the new pose.
+    assert abs(float(s.site_pos[1, 0, 0]) - walk.site_pos[10, 0, 0]) < 1e-5
+
+
+def test_unstable_simulation_is_flagged_not_raised(backend, legs22):
+    sim = _make(backend, legs22)
+    sim.step(torch.zeros(4, legs22.model.nu))
+    POISON[backend](sim, 2)
+    unstable = sim.step(torch.zeros(4, legs22.model.nu))
+    assert unstable.tolist() == [False, False, True, False]
+    assert sim.step(torch.zeros(4, legs22.model.nu)).sum() == 0  # MuJoCo reset it; it runs again
+
+
+def test_reset_rejects_nan_state(backend, legs22):
+    sim = _make(backend, legs22)
+    q = torch.as_tensor(legs22.model.qpos0, dtype=torch.float32)[None].clone()
+    q[0, 5] = float("nan")
+    with pytest.raises(ValueError, match=r"environments \[0\]"):
+        sim.reset(torch.tensor([0]), q, torch.zeros(1, legs22.model.nv))
+
+
+def test_site_velocity_matches_mujoco(backend, legs22, walk):
+    """Against MuJoCo's own `mj_objectVelocity` on the state the backend reports."""
+    sim = _make(backend, legs22, 2)
+    q = torch.as_tensor(walk.qpos[[100, 300]], dtype=torch.float32)
+    v = torch.as_tensor(walk.qvel[[100, 300]], dtype=torch.float32)
+    sim.reset(torch.tensor([0, 1]), q, v)
+    sim.step(torch.full((2, legs22.model.nu), 0.3))
+    state = sim.state()
+    data = mujoco.MjData(legs22.model)
+    data.qpos[:], data.qvel[:] = state.qpos[1].double().numpy(), state.qvel[1].double().numpy()
+    mujoco.mj_forward(legs22.model, data)
+    vel = np.zeros(6)
+    for k, site in enumerate(legs22.mimic_site_ids):
+        mujoco.mj_objectVelocity(legs22.model, data, mujoco.mjtObj.mjOBJ_SITE, int(site), vel, 0)
+        np.testing.assert_allclose(state.site_vel[1, k].numpy(), vel[3:], atol=1e-3)
+        np.testing.assert_allclose(state.site_pos[1, k].numpy(), data.site_xpos[site], atol=1e-5)
+    assert state.site_vel.norm(dim=-1).max() > 0.5  # the walk moves
+
+
+def test_foot_forces_from_touch_sensors(backend, legs22, walk):
+    sim = _make(backend, legs22, 1, nthread=1)
+    q = torch.as_tensor(walk.qpos[[0]], dtype=torch.float32)
+    sim.reset(torch.tensor([0]), q, torch.zeros(1, legs22.model.nv))
+    for _ in range(5):
+        sim.step(torch.full((1, legs22.model.nu), 0.2))
+    force = sim.state().foot_force
+    assert force.shape == (1, 4)
+    assert 100.0 < float(force.sum()) < 5000.0  # standing on the floor carries body weight, roughly
+
+
+def test_ground_variants_change_only_their_environments(backend):
+    """Environments on a rough or slippery variant move differently from the same start; those
+    on the same variant move alike."""
+    from biomimic.bodies import RoughTerrain, load_body, terrain_heights
+    from biomimic.motion.library import load_motion
+    from biomimic.sim.base import GroundVariants
+
+    body = load_body("legs22", RoughTerrain(seed=0, flat_start=0.0))
+    heights = np.stack([np.zeros_like(terrain_heights(body.model, RoughTerrain(seed=0, flat_start=0.0))),
+                        terrain_heights(body.model, RoughTerrain(seed=3, flat_start=0.0))])  # fmt: skip
+    sim = _make(backend, body, 4)
+    sim.set_ground_variants(GroundVariants(heights, np.array([1.0, 0.3])))
+    sim.assign_variants(torch.tensor([0, 1, 2, 3]), torch.tensor([0, 0, 1, 1]))
+    q = torch.as_tensor(load_motion("walk", "legs22").qpos[[0, 0, 0, 0]], dtype=torch.float32)
+    q[:, 0] = 3.0  # over the bumps
+    sim.reset(torch.arange(4), q, torch.zeros(4, body.model.nv))
+    for _ in range(30):
+        sim.step(torch.full((4, body.model.nu), 0.3))
+    s = sim.state()
+    torch.testing.assert_close(s.qpos[0], s.qpos[1], rtol=0, atol=0)
+    torch.testing.assert_close(s.qpos[2], s.qpos[3], rtol=0, atol=0)
+    assert (s.qpos[0] - s.qpos[2]).abs().max() > 1e-3
