@@ -6,10 +6,9 @@ import json
 from pathlib import Path
 
 import torch
-from tqdm import tqdm
 
+from biomimic.analysis.playback import play
 from biomimic.analysis.policy import load_policy
-from biomimic.learn.groups import act_deterministic
 
 
 def evaluate(
@@ -27,18 +26,15 @@ def evaluate(
     Errors are averaged over the frames each episode was alive.
     """
     _, task, policies = load_policy(Path(run_dir), num_envs, episode_steps, seed, checkpoint)
-    obs = task.reset()
     alive = torch.ones(num_envs, dtype=torch.bool)
     length = torch.zeros(num_envs)
     sums: dict[str, torch.Tensor] = {}
-    for _ in tqdm(range(episode_steps), desc="eval", disable=not progress):
-        result = task.step(act_deterministic(policies, obs))
-        obs, terminated, truncated = result.obs, result.terminated, result.truncated
-        for key, value in result.metrics.items():
+    for step in play(task, policies, task.reset(), episode_steps, progress, "eval"):
+        for key, value in step.result.metrics.items():
             value = torch.where(alive, torch.nan_to_num(value), torch.zeros_like(value))
             sums[key] = sums.get(key, torch.zeros(num_envs)) + value
         length += alive.float()
-        alive &= ~(terminated | truncated)
+        alive &= ~(step.result.terminated | step.result.truncated)
         if not alive.any():
             break
     succeeded = length >= episode_steps

@@ -14,7 +14,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from biomimic.analysis.gait import (
     CYCLE_POINTS,
@@ -26,9 +25,9 @@ from biomimic.analysis.gait import (
     rmse,
     spatiotemporal,
 )
+from biomimic.analysis.playback import play
 from biomimic.analysis.policy import load_policy
 from biomimic.errors import ConfigError
-from biomimic.learn.groups import act_deterministic
 from biomimic.motion.library import load_motion
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import foot_heights
@@ -133,12 +132,10 @@ def rollout(
     start_frames = task.start.cpu().numpy().copy()  # before the task restarts ended episodes
     alive = torch.ones(episodes, dtype=torch.bool)
     rec = {k: [] for k in ("qpos", "qvel", "act", "torque", "foot_force", "alive")}
-    for _ in tqdm(range(steps), desc=f"gait {terrain}", disable=not progress):
-        result = task.step(act_deterministic(policies, obs))
-        obs, terminated = result.obs, result.terminated
-        s = task.sim.state()
+    for step in play(task, policies, obs, steps, progress, f"gait {terrain}"):
+        s = step.state
         fell = s.entity(task.entity).root_height < fall_height
-        alive &= ~(fell | terminated)
+        alive &= ~(fell | step.result.terminated)
         ff = s.foot_force
         rec["qpos"].append(s.qpos.numpy().copy())
         rec["qvel"].append(s.qvel.numpy().copy())

@@ -7,11 +7,10 @@ from pathlib import Path
 import imageio.v2 as imageio
 import mujoco
 import numpy as np
-from tqdm import tqdm
 
+from biomimic.analysis.playback import play
 from biomimic.analysis.policy import load_policy
 from biomimic.errors import BioMimicError
-from biomimic.learn.groups import act_deterministic
 
 
 def render(
@@ -44,14 +43,15 @@ def render(
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     every = max(1, int(round(1.0 / task.dt / fps)))
-    obs = task.reset()
+    draw = lambda: _frame(task, renderer, sim_data, ref_data, camera, option, perturb, ghost_offset)  # noqa: E731
     with imageio.get_writer(
         out, fps=round(1.0 / task.dt / every), codec="libx264", quality=7, macro_block_size=8
     ) as writer:
-        for step in tqdm(range(steps), desc="render", disable=not progress):
-            if step % every == 0:
-                writer.append_data(_frame(task, renderer, sim_data, ref_data, camera, option, perturb, ghost_offset))
-            obs = task.step(act_deterministic(policies, obs)).obs
+        obs = task.reset()
+        writer.append_data(draw())
+        for step in play(task, policies, obs, steps - 1, progress, "render"):
+            if (step.index + 1) % every == 0:
+                writer.append_data(draw())
     renderer.close()
     return out
 
@@ -65,7 +65,7 @@ def _frame(task, renderer, sim_data, ref_data, camera, option, perturb, ghost_of
     if model.na:
         sim_data.act[:] = state.act[0].double().numpy()  # muscles are coloured by activation
     mujoco.mj_forward(model, sim_data)
-    ref_data.qpos[:] = task.ref.at(task.start + task.t).qpos[0].numpy()
+    ref_data.qpos[:] = task.reference_qpos()[0].numpy()
     if task.free_root:
         r = task.entity.root_q
         ref_data.qpos[r + 1] += ghost_offset

@@ -300,6 +300,10 @@ class ImitationTask:
         e = self._entity_state()
         return {self.agent: self._safe_observe(e, self._sim_frame(e))}
 
+    def reference_qpos(self) -> torch.Tensor:
+        """(N, nq) the reference pose each environment tracks now (its clip, its frame)."""
+        return self.ref.at(self.start + self.t, self.clip, ("qpos",)).qpos
+
     def _entity_state(self) -> EntityState:
         return self.sim.state().entity(self.entity)
 
