@@ -1,7 +1,6 @@
 """The run folder: crafted checkpoints run no code, one writer at a time, and a run killed at any
 of its write points resumes with no duplicated metrics and no temporary files left."""
 
-import csv
 import errno
 import os
 import shutil
@@ -14,9 +13,7 @@ import torch
 from biomimic import runs
 from biomimic.cli import main
 from biomimic.errors import CheckpointError
-from biomimic.learn.ppo import PPOConfig
-from biomimic.learn.train import TrainConfig, resume, train
-from biomimic.tasks import ImitationConfig
+from biomimic.learn.train import resume, train
 
 
 class _Payload:
@@ -77,19 +74,10 @@ def test_random_state_round_trips_through_a_checkpoint(tmp_path):
     assert torch.equal(expected[0], got[0]) and (expected[1] == got[1]).all() and expected[2] == got[2]
 
 
-def _tiny(tmp_path, name="r", total=512):
-    return TrainConfig(
-        task=ImitationConfig(num_envs=4, nthread=2),
-        runs_dir=str(tmp_path),
-        run_name=name,
-        ppo=PPOConfig(total_steps=total, rollout_steps=16, width=32, blocks=1),
-        checkpoint_every=2,
-        progress=False,
-    )
 
 
-def test_a_second_writer_is_refused(tmp_path):
-    cfg = _tiny(tmp_path, total=128)
+def test_a_second_writer_is_refused(tmp_path, tiny_config):
+    cfg = tiny_config(tmp_path, total=128)
     run = tmp_path / "r"
     with runs.RunLock(run):  # another process training this run
         with pytest.raises(CheckpointError, match="being written by another process"):
@@ -101,8 +89,8 @@ def test_a_second_writer_is_refused(tmp_path):
     assert runs.load_checkpoint(run)["global_step"] == 128
 
 
-def test_a_full_disk_keeps_the_last_checkpoint_and_leaves_no_temp_file(tmp_path, monkeypatch):
-    run = train(_tiny(tmp_path, total=128))
+def test_a_full_disk_keeps_the_last_checkpoint_and_no_temp_file(tmp_path, monkeypatch, tiny_config, metric_steps):
+    run = train(tiny_config(tmp_path, total=128))
 
     def full(*args, **kwargs):
         raise OSError(errno.ENOSPC, "No space left on device")
@@ -114,12 +102,9 @@ def test_a_full_disk_keeps_the_last_checkpoint_and_leaves_no_temp_file(tmp_path,
     assert runs.load_checkpoint(run)["global_step"] == 128
     assert not list(run.rglob("*.tmp"))
     resume(run, total_steps=256)
-    assert _steps(run) == [64 * k for k in range(1, 5)]
+    assert metric_steps(run) == [64 * k for k in range(1, 5)]
 
 
-def _steps(run):
-    with (run / "metrics.csv").open() as f:
-        return [int(r["step"]) for r in csv.DictReader(f)]
 
 
 _CLI = [
@@ -152,7 +137,7 @@ def _run_cli(tmp_path, args, crash):
 
 
 @pytest.mark.parametrize("first,then", KILL_POINTS, ids=[f"{a}+{b}" if b else a for a, b in KILL_POINTS])
-def test_a_run_killed_at_any_write_point_resumes_cleanly(tmp_path, first, then):
+def test_a_run_killed_at_any_write_point_resumes_cleanly(tmp_path, first, then, tiny_config, metric_steps):
     run = tmp_path / "k"
     killed = _run_cli(tmp_path, [*_CLI, "--runs-dir", str(tmp_path)], first)
     assert killed.returncode == -9, killed.stderr[-2000:]
@@ -163,9 +148,9 @@ def test_a_run_killed_at_any_write_point_resumes_cleanly(tmp_path, first, then):
     if (run / "config.json").is_file():
         resume(run)
     else:
-        train(_tiny(tmp_path, "k"))
+        train(tiny_config(tmp_path, "k"))
     assert runs.load_checkpoint(run)["global_step"] == 512
-    assert _steps(run) == [64 * k for k in range(1, 9)]  # none repeated, none missing
+    assert metric_steps(run) == [64 * k for k in range(1, 9)]  # none repeated, none missing
     assert not list(run.rglob("*.tmp"))
     with runs.RunLock(run):  # nobody holds the run any more
         pass

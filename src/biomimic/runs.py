@@ -121,17 +121,23 @@ def load_checkpoint(run_dir: Path, name: str | None = None) -> dict:
 
 
 def newest_checkpoint(run_dir: Path) -> dict | None:
-    """The complete checkpoint with the most steps; None when the run has none yet."""
-    candidates = [p for p in [*_step_files(run_dir), Path(run_dir) / "checkpoints" / LATEST] if p.is_file()]
+    """The complete checkpoint with the most steps; None when the run has none yet. `latest.pt`
+    is read first; a step file is read only when it is newer than that (a kill between the two
+    writes) or `latest.pt` is missing or damaged."""
+    latest = Path(run_dir) / "checkpoints" / LATEST
     best, errors = None, []
-    for path in candidates:
+    if latest.is_file():
         try:
-            state = safe_load(path)
+            best = safe_load(latest)
         except CheckpointError as exc:
             errors.append(str(exc))
-            continue
-        if best is None or state["global_step"] > best["global_step"]:
-            best = state
+    for path in _step_files(run_dir):  # newest first
+        if best is not None and int(path.stem.removeprefix("step_")) <= best["global_step"]:
+            break
+        try:
+            return safe_load(path)
+        except CheckpointError as exc:
+            errors.append(str(exc))
     if best is None and errors:
         raise CheckpointError(errors[0] if len(errors) == 1 else f"{errors[0]} (and {len(errors) - 1} more)")
     return best

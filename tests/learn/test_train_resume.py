@@ -1,6 +1,5 @@
 """Runs write their folder, checkpoints are atomic, and a killed run resumes losing nothing."""
 
-import csv
 import os
 import signal
 import subprocess
@@ -11,53 +10,35 @@ import pytest
 import torch
 
 from biomimic.errors import CheckpointError
-from biomimic.learn.ppo import PPOConfig
-from biomimic.learn.train import TrainConfig, load_run_config, resume, train
+from biomimic.learn.train import load_run_config, resume, train
 from biomimic.runs import load_checkpoint
-from biomimic.tasks import ImitationConfig
 
 
-def _tiny(tmp_path, name, total=512):
-    return TrainConfig(
-        task=ImitationConfig(num_envs=4, nthread=2),
-        runs_dir=str(tmp_path),
-        run_name=name,
-        ppo=PPOConfig(total_steps=total, rollout_steps=16, width=32, blocks=1),
-        checkpoint_every=2,
-        progress=False,
-    )
-
-
-def _steps(run):
-    with (run / "metrics.csv").open() as f:
-        return [int(r["step"]) for r in csv.DictReader(f)]
-
-
-def test_run_folder(tmp_path):
-    run = train(_tiny(tmp_path, "a"))
+def test_run_folder(tmp_path, tiny_config, metric_steps):
+    run = train(tiny_config(tmp_path, "a"))
     assert (run / "config.json").is_file() and list((run / "tb").glob("events.out.tfevents.*"))
-    assert _steps(run) == [64 * k for k in range(1, 9)]
+    assert metric_steps(run) == [64 * k for k in range(1, 9)]
     state = load_checkpoint(run)
     assert state["global_step"] == 512
     assert load_run_config(run).task.num_envs == 4
     with pytest.raises(CheckpointError, match="already holds a run"):
-        train(_tiny(tmp_path, "a"))
+        train(tiny_config(tmp_path, "a"))
 
 
-def test_resume_continues_with_everything_restored(tmp_path):
-    run = train(_tiny(tmp_path, "b", total=256))
+def test_resume_continues_with_everything_restored(tmp_path, tiny_config, metric_steps):
+    run = train(tiny_config(tmp_path, "b", total=256))
     before = load_checkpoint(run)
     resume(run, total_steps=512)
     after = load_checkpoint(run)
     assert after["global_step"] == 512 and after["iteration"] == 8
-    assert _steps(run) == [64 * k for k in range(1, 9)]  # no duplicated or missing rows
+    assert metric_steps(run) == [64 * k for k in range(1, 9)]  # no duplicated or missing rows
     before, after = before["groups"]["legs22"]["ppo"], after["groups"]["legs22"]["ppo"]
     assert any(not torch.equal(before["agent"][k], after["agent"][k]) for k in before["agent"])
     assert "optimizer" in after and after["normalizer"]["count"] > before["normalizer"]["count"]
 
 
-def test_corrupt_checkpoint_is_named(tmp_path):
-    run = train(_tiny(tmp_path, "c", total=128))
+def test_corrupt_checkpoint_is_named(tmp_path, tiny_config):
+    run = train(tiny_config(tmp_path, "c", total=128))
     (run / "checkpoints" / "latest.pt").write_bytes(b"\x00garbage")
     assert load_checkpoint(run)["global_step"] == 128  # the step file is still whole
     for path in (run / "checkpoints").glob("*.pt"):
@@ -72,7 +53,7 @@ def _newest_step_file(run) -> int:
     return max((int(p.stem.removeprefix("step_")) for p in (run / "checkpoints").glob("step_*.pt")), default=0)
 
 
-def test_killed_run_resumes_from_last_checkpoint(tmp_path):
+def test_killed_run_resumes_from_last_checkpoint(tmp_path, metric_steps):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     cmd = [
         sys.executable,
@@ -112,14 +93,14 @@ def test_killed_run_resumes_from_last_checkpoint(tmp_path):
     done = state["global_step"]
     assert done >= 192
     resume(run, total_steps=done + 128)
-    steps = _steps(run)
+    steps = metric_steps(run)
     assert steps == sorted(set(steps)) and steps[-1] == done + 128
     assert steps == [64 * k for k in range(1, len(steps) + 1)]
 
 
-def test_resume_drops_a_torn_metrics_row(tmp_path):
-    run = train(_tiny(tmp_path, "t", total=256))
+def test_resume_drops_a_torn_metrics_row(tmp_path, tiny_config, metric_steps):
+    run = train(tiny_config(tmp_path, "t", total=256))
     with (run / "metrics.csv").open("a") as f:
         f.write("320,5,0.1")  # what a kill in the middle of a write leaves
     resume(run, total_steps=320)
-    assert _steps(run) == [64 * k for k in range(1, 6)]
+    assert metric_steps(run) == [64 * k for k in range(1, 6)]

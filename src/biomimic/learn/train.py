@@ -80,14 +80,10 @@ class Trainer:
             self.global_step = state["global_step"]
         self.terrain_height = self._curriculum_height()
         self.task: VecTask = task if task is not None else make_task(self._task_config())
-        self.groups = {
-            agent: PolicyGroup(agent, PPO(layout.size, self.task.act_dims[agent], cfg.ppo), layout,
-                               self.task.act_dims[agent], frozen=agent in cfg.frozen_agents)
-            for agent, layout in self.task.obs_layouts.items()
-        }  # fmt: skip
-        unknown = [a for a in cfg.frozen_agents if a not in self.groups]
+        unknown = [a for a in cfg.frozen_agents if a not in self.task.agents]
         if unknown:
-            raise ConfigError(f"--frozen-agents names {unknown}; this task's agents are {list(self.groups)}")
+            raise ConfigError(f"--frozen-agents names {unknown}; this task's agents are {list(self.task.agents)}")
+        self.groups = {agent: self._new_group(agent) for agent in self.task.agents}
         if cfg.ppo.symmetry_coef > 0:
             from biomimic.tasks.symmetry import task_mirrors
 
@@ -107,6 +103,11 @@ class Trainer:
         from torch.utils.tensorboard import SummaryWriter
 
         self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=self.global_step)
+
+    def _new_group(self, agent: str) -> PolicyGroup:
+        layout, act_dim = self.task.obs_layouts[agent], self.task.act_dims[agent]
+        ppo = PPO(layout.size, act_dim, self.cfg.ppo)
+        return PolicyGroup(agent, ppo, layout, act_dim, frozen=agent in self.cfg.frozen_agents)
 
     @property
     def ppo(self) -> PPO:
