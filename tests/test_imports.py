@@ -9,7 +9,7 @@ ROOT = Path(biomimic.__file__).parent
 # Lowest first: a module may import from its own layer or the ones before it.
 LAYERS = [
     "errors", "faults", "atomic", "runs", "logs", "sim", "bodies", "motion", "tasks", "learn", "policies",
-    "analysis", "benchmark", "cli",
+    "analysis", "studies", "benchmark", "cli",
 ]  # fmt: skip
 
 

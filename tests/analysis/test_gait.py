@@ -85,7 +85,7 @@ def test_spatiotemporal_of_a_known_walk():
 
 
 def test_cycle_phase_of_start_frames():
-    from biomimic.analysis.gait_eval import cycle_phase_pct
+    from biomimic.studies.gait.evaluate import cycle_phase_pct
 
     strikes = np.array([10, 110, 210, 310])
     phases = cycle_phase_pct(np.array([10, 60, 109, 5, 235]), strikes)
@@ -93,8 +93,8 @@ def test_cycle_phase_of_start_frames():
 
 
 def test_a_start_sweep_needs_starts_and_time(tmp_path):
-    from biomimic.analysis.gait_eval import GaitEvalConfig, start_sweep
     from biomimic.errors import ConfigError
+    from biomimic.studies.gait.evaluate import GaitEvalConfig, start_sweep
 
     for bad in (GaitEvalConfig(start_sweep=-4), GaitEvalConfig(start_sweep=4, sweep_seconds=0.0)):
         with pytest.raises(ConfigError, match="start sweep"):

@@ -59,8 +59,8 @@ def test_a_mirrored_pose_observes_as_the_mirrored_observation():
 
 def test_symmetry_loss_trains_and_is_logged(tmp_path):
     from biomimic.learn.ppo import PPO, PPOConfig
-    from biomimic.learn.presets import preset
     from biomimic.learn.train import train
+    from biomimic.studies.gait.presets import preset
 
     task = make_task(ImitationConfig(num_envs=4, nthread=1, gait=GaitOptions(recipe="tracking")))
     ppo = PPO(task.obs_dim, task.act_dim, PPOConfig(init_log_std=-1.0))

@@ -37,7 +37,7 @@ def load_policy(
                 f"{run_dir}: its policy of {agent} reads the observation terms {trained_on.to_json()}, the task "
                 f"builds {layout.to_json()}"
             )
-        ppo = PPO(layout.size, task.act_dims[agent], cfg.ppo)
+        ppo = PPO(layout.size, task.act_dims[agent], cfg.ppo, device=task.device)
         ppo.load_state_dict(saved["ppo"])
         ppo.agent.eval()
         policies[agent] = ppo

@@ -63,14 +63,15 @@ class Rollout:
 
 
 class PPO:
-    def __init__(self, obs_dim: int, act_dim: int, cfg: PPOConfig):
+    def __init__(self, obs_dim: int, act_dim: int, cfg: PPOConfig, device: torch.device | str = "cpu"):
         if cfg.max_action_std < 0:
             raise ConfigError(f"max_action_std must be >= 0 (0: no cap), got {cfg.max_action_std}")
         if not 0 <= cfg.noise_correlation < 1:
             raise ConfigError(f"noise_correlation must be in [0, 1), got {cfg.noise_correlation}")
         self.cfg = cfg
         self.agent = ActorCritic(obs_dim, act_dim, cfg.width, cfg.blocks, cfg.init_log_std, cfg.max_action_std)
-        self.normalizer = RunningNormalizer(obs_dim)
+        self.agent.to(device)
+        self.normalizer = RunningNormalizer(obs_dim).to(device)
         self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.learning_rate, eps=1e-5)
         self.learning_rate = cfg.learning_rate
         self.mirrors = None  # (observation mirror, action mirror), set for the symmetry loss
@@ -147,7 +148,7 @@ class PPO:
         stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_fraction": 0.0}
         updates = 0
         for _ in range(cfg.epochs):
-            perm = torch.randperm(batch)
+            perm = torch.randperm(batch, device=obs.device)
             for start in range(0, mb_size * cfg.minibatches, mb_size):
                 idx = perm[start : start + mb_size]
                 dist = self.agent.distribution(obs[idx])

@@ -106,7 +106,7 @@ class Trainer:
 
     def _new_group(self, agent: str) -> PolicyGroup:
         layout, act_dim = self.task.obs_layouts[agent], self.task.act_dims[agent]
-        ppo = PPO(layout.size, act_dim, self.cfg.ppo)
+        ppo = PPO(layout.size, act_dim, self.cfg.ppo, device=self.task.device)
         return PolicyGroup(agent, ppo, layout, act_dim, frozen=agent in self.cfg.frozen_agents)
 
     @property

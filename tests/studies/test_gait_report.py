@@ -5,16 +5,16 @@ import shutil
 
 import numpy as np
 
-from biomimic.analysis.gait_eval import GaitEvalConfig
-from biomimic.analysis.gait_report import gait_report
 from biomimic.cli import main
 from biomimic.runs import shipped_policies, shipped_policy
+from biomimic.studies.gait.evaluate import GaitEvalConfig
+from biomimic.studies.gait.report import gait_report
 
 
 def test_shipped_policies_are_run_folders_and_the_presets_start_from_them():
-    from biomimic.learn.presets import PRESETS, preset
     from biomimic.learn.train import load_run_config
     from biomimic.runs import resolve_run as resolve_policy
+    from biomimic.studies.gait.presets import PRESETS, preset
 
     assert {"legs22-walk", "walk-level", "walk-rough"} <= set(shipped_policies())
     for name in shipped_policies():
@@ -55,8 +55,8 @@ def test_gait_report_on_both_terrains(tmp_path):
 
 
 def test_study_report_puts_the_recipes_and_terrains_side_by_side(tmp_path, capsys):
-    from biomimic.learn.presets import preset
     from biomimic.learn.train import train
+    from biomimic.studies.gait.presets import preset
 
     cfg = preset("walk-level", recipe="thesis")
     cfg.task.num_envs, cfg.task.nthread, cfg.ppo.total_steps, cfg.ppo.rollout_steps = 4, 1, 4 * 16, 16

@@ -3,9 +3,9 @@
 import pytest
 
 from biomimic.errors import CheckpointError
-from biomimic.learn.presets import preset
 from biomimic.learn.train import Trainer, resume, train
 from biomimic.runs import load_checkpoint
+from biomimic.studies.gait.presets import preset
 
 
 def _small(cfg, tmp_path, name, steps):

@@ -17,7 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from biomimic.analysis.gait_eval import GAIT_JOINTS, STANCE_MUSCLES  # noqa: E402
+from biomimic.studies.gait.evaluate import GAIT_JOINTS, STANCE_MUSCLES  # noqa: E402
 
 TITLES = {
     "hip_flexion": "hip flexion",
@@ -262,7 +262,7 @@ def _header(name: str, cfg) -> str:
 def evaluate(evaluations: dict[str, tuple[Path, str]], cfg, progress: bool = True) -> tuple[dict, dict, float]:
     """Roll each (run, terrain) out and analyse it: results by label, the reference cycles and
     the reference walking speed."""
-    from biomimic.analysis.gait_eval import analyse, reference_cycles, reference_events, rollout, start_sweep
+    from biomimic.studies.gait.evaluate import analyse, reference_cycles, reference_events, rollout, start_sweep
 
     results, reference, walk = {}, None, None
     for label, (run_dir, terrain) in evaluations.items():

@@ -1,0 +1,162 @@
+"""The gait study's commands (`train-gait`, `gait`, `gait-study`, `demo`), registered into the
+`biomimic` command by `cli.py`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+from biomimic.errors import ConfigError
+from biomimic.studies.gait.evaluate import GaitEvalConfig
+
+
+@dataclass
+class TrainGait:
+    """Train a gait-study preset with one command: 'walk-level' (legs22, level ground) or
+    'walk-rough' (rough-ground curriculum to 0.06 m, fine-tuned from a walk-level run)."""
+
+    preset: tyro.conf.Positional[Literal["walk-level", "walk-rough"]]
+    recipe: Literal["tracking", "thesis"] = "tracking"
+    init_from: str = ""
+    """Run folder or shipped policy to fine-tune from (default: walk-level from the shipped
+    'legs22-walk', walk-rough from the shipped 'walk-level')."""
+    from_scratch: bool = False
+    """Train from random weights instead (walk-level: 14 M steps)."""
+    total_steps: int | None = None
+    curriculum: tuple[float, ...] | None = None
+    """Rough-terrain heights (m) trained in turn (default: the preset's, walk-rough 0.02 0.04
+    0.06); one height, e.g. `--curriculum 0.06`, goes on training a rough policy at that height."""
+    effort_weight: float | None = None
+    """Override the preset's effort cost (`GaitOptions.effort_weight`; tracking recipe)."""
+    angle_weight: float | None = None
+    """Override the preset's gait-angle term weight (`GaitOptions.angle_weight`; tracking recipe)."""
+    angle_joint_weights: tuple[float, float, float, float] | None = None
+    """Override the preset's factors on hip flexion, hip adduction, knee and ankle errors in the
+    gait-angle term (`GaitOptions.angle_joint_weights`; tracking recipe)."""
+    max_action_std: float | None = None
+    """Override the preset's cap on the policy's exploration noise (0: none)."""
+    noise_correlation: float | None = None
+    """Override the preset's step-to-step correlation of the exploration noise (`PPOConfig.noise_correlation`)."""
+    runs_dir: str = "runs"
+    run_name: str = ""
+    progress: bool = True
+
+    def execute(self) -> None:
+        from biomimic.learn.train import train
+        from biomimic.studies.gait.presets import preset
+
+        cfg = preset(self.preset, self.recipe, self.from_scratch)
+        gait = {
+            k: v
+            for k, v in (
+                ("effort_weight", self.effort_weight),
+                ("angle_weight", self.angle_weight),
+                ("angle_joint_weights", self.angle_joint_weights),
+            )
+            if v is not None
+        }
+        if gait and self.recipe != "tracking":
+            raise ConfigError(f"{', '.join(gait)} belong to the tracking recipe, not {self.recipe!r}")
+        cfg.task = replace(cfg.task, gait=replace(cfg.task.gait, **gait))
+        if self.max_action_std is not None:
+            cfg.ppo.max_action_std = self.max_action_std
+        if self.noise_correlation is not None:
+            cfg.ppo.noise_correlation = self.noise_correlation
+        cfg.runs_dir, cfg.progress = self.runs_dir, self.progress
+        cfg.run_name = self.run_name or f"{self.preset}-{self.recipe}"
+        if self.init_from:
+            cfg.init_from = self.init_from
+        if self.total_steps:
+            cfg.ppo.total_steps = self.total_steps
+        if self.curriculum is not None:
+            if cfg.task.terrain != "rough":
+                raise ConfigError(f"--curriculum needs a rough-ground preset, not {self.preset!r}")
+            cfg.terrain_curriculum = self.curriculum
+        print(f"run folder: {train(cfg)}")
+
+
+@dataclass
+class Gait:
+    """Gait analysis of a run's policy over seeded long episodes on level and/or rough ground:
+    events, joint-angle curves vs the reference, RMSE left/right, activations, work -> report.md."""
+
+    run: tyro.conf.Positional[str]
+    """A run folder or a shipped policy's name."""
+    terrain: Literal["level", "rough", "both"] = "both"
+    config: Annotated[GaitEvalConfig, tyro.conf.arg(name="")] = field(default_factory=GaitEvalConfig)
+    out: Path | None = None
+    """Report folder (default: RUN/gait; for a shipped policy gait-NAME, not inside the package)."""
+
+    def execute(self) -> None:
+        from biomimic.runs import resolve_run
+        from biomimic.studies.gait.report import gait_report
+
+        run = resolve_run(self.run)
+        default_out = run / "gait" if run == Path(self.run) else Path(f"gait-{self.run}")
+        terrains = ("level", "rough") if self.terrain == "both" else (self.terrain,)
+        path, results = gait_report(run, terrains, self.config, self.out or default_out)
+        _print_gait(results, self.config.seconds)
+        print(f"written: {path}")
+
+
+def _print_gait(results: dict, seconds: float) -> None:
+    for terrain, r in results.items():
+        print(
+            f"{terrain}: {r['walked_full']}/{len(r['episodes'])} walked {seconds:g} s, "
+            f"mean survival {r['survival_s_mean']:.1f} s, speed {r['speed_m_s']:.2f} m/s"
+        )
+
+
+@dataclass
+class GaitStudy:
+    """The gait study in one report: the walk-level, walk-rough and thesis-recipe policies (run
+    folders or shipped policy names), each on level and rough ground, with the study's targets."""
+
+    walk_level: str = "walk-level"
+    walk_rough: str = "walk-rough"
+    thesis: str = ""
+    """The thesis recipe's run (left out when empty)."""
+    config: Annotated[GaitEvalConfig, tyro.conf.arg(name="")] = field(default_factory=GaitEvalConfig)
+    out: Path = Path("gait-study")
+
+    def execute(self) -> None:
+        from biomimic.runs import resolve_run
+        from biomimic.studies.gait.report import study_report
+
+        named = {"walk-level": self.walk_level, "walk-rough": self.walk_rough, "thesis": self.thesis}
+        runs = {name: resolve_run(value) for name, value in named.items() if value}
+        path, results = study_report(runs, self.config, self.out)
+        _print_gait(results, self.config.seconds)
+        print(f"written: {path}")
+
+
+@dataclass
+class Demo:
+    """Walk the shipped gait policies: walk-level and walk-rough, each on level and rough ground,
+    with a video of each on its own ground and the gait-study report (about a minute on 2 CPU
+    cores)."""
+
+    out: Path = Path("demo")
+    level_policy: str = "walk-level"
+    rough_policy: str = "walk-rough"
+    episodes: int = 4
+    seconds: float = 8.0
+    video_seconds: float = 3.0
+
+    def execute(self) -> None:
+        from biomimic.analysis.render import render
+        from biomimic.runs import resolve_run
+        from biomimic.studies.gait.evaluate import GaitEvalConfig
+        from biomimic.studies.gait.report import study_report
+
+        runs = {"walk-level": resolve_run(self.level_policy), "walk-rough": resolve_run(self.rough_policy)}
+        cfg = GaitEvalConfig(episodes=self.episodes, seconds=self.seconds)
+        path, results = study_report(runs, cfg, self.out)
+        videos = [
+            render(run, self.out / f"{name}.mp4", self.video_seconds, 480, 270, fps=25) for name, run in runs.items()
+        ]
+        _print_gait(results, self.seconds)
+        print(f"written: {path}, {', '.join(map(str, videos))}")
