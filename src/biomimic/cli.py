@@ -267,7 +267,7 @@ class Retarget:
     out: Path = Path("motions")
     config: Annotated[DatasetConfig, tyro.conf.arg(name="")] = field(default_factory=DatasetConfig)
 
-    def execute(self) -> None:
+    def execute(self) -> int:
         from biomimic.motion.dataset import format_summary, retarget_dataset
 
         rows = retarget_dataset(self.src, self.out, self.config)
@@ -276,6 +276,7 @@ class Retarget:
         flagged = sum(bool(r["flagged"]) and r["status"] != "error" for r in rows)
         print(f"{len(rows)} clips: {len(rows) - errors} converted ({flagged} flagged), {errors} failed")
         print(f"written: {self.out / 'summary.csv'}, {self.out / 'library.json'}")
+        return 1 if errors else 0  # a script or CI job must see that clips failed
 
 
 @dataclass
@@ -340,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
         COMMANDS, args=argv, description="BioMimic: muscle-driven motion imitation."
     )
     try:
-        command.execute()
+        code = command.execute()
     except BioMimicError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -348,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
         where = f"{err.filename}: " if err.filename else ""
         print(f"error: {where}{err.strerror or err} (free space, permissions or the path are the fix)", file=sys.stderr)
         return 2
-    return 0
+    return code or 0
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ def test_retarget_cli_survives_a_kill_and_finishes_without_redoing_work(clips, t
     result = subprocess.run(
         _cli("retarget", str(clips), "--out", str(out), "--workers", "2"), capture_output=True, text=True
     )
-    assert result.returncode == 0, result.stderr
+    assert result.returncode == 1, result.stderr  # one clip failed: the job says so, summary written
     summary = json.loads((out / "summary.json").read_text())
     rows = {r["clip"]: r for r in summary["rows"]}
     assert len(rows) == 21

@@ -364,3 +364,19 @@ def test_a_pkl_model_runs_no_code_unless_trusted(tmp_path, smplh_model):
     with pytest.warns(UserWarning, match="unpickling"):
         model = load_smpl_model(models / "SMPLH_MALE.pkl", trust_pickle=True)
     assert model.num_joints == len(SMPLH_JOINTS)
+
+
+def test_opensim4_state_labels_name_the_coordinates(tmp_path, legs22):
+    """OpenSim 4 writes `/jointset/<joint>/<coordinate>/value` and `/speed` columns."""
+    import mujoco
+
+    sto = tmp_path / "states.sto"
+    sto.write_text(
+        "version=1\ninDegrees=no\nendheader\n"
+        "time\t/jointset/knee_r/knee_angle_r/value\t/jointset/knee_r/knee_angle_r/speed\n"
+        "0.0\t-0.3\t0.5\n0.01\t-0.31\t0.5\n0.02\t-0.32\t0.5\n"
+    )
+    m = load_opensim(sto, legs22, strict=True)  # strict: every column maps onto the body
+    knee = legs22.model.jnt_qposadr[mujoco.mj_name2id(legs22.model, mujoco.mjtObj.mjOBJ_JOINT, "knee_angle_r")]
+    np.testing.assert_allclose(m.qpos[:, knee], [0.3, 0.31, 0.32])  # legs22's knee flexes negative
+    assert m.metadata["mapped_columns"] == ["knee_angle_r"]

@@ -62,7 +62,23 @@ def read_opensim_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], 
     if not body:
         raise MotionFormatError(f"{path}: no column labels after 'endheader'")
     labels = body[0].split("\t") if "\t" in body[0] else body[0].split()
-    return _columns(path, [s.strip() for s in labels], [row.split() for row in body[1:]], first_row=end + 3), in_degrees
+    table = _columns(path, [s.strip() for s in labels], [row.split() for row in body[1:]], first_row=end + 3)
+    return _coordinate_values(table), in_degrees
+
+
+def _coordinate_values(table: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """OpenSim 4 states files label columns by path (`/jointset/hip_r/hip_flexion_r/value`,
+    `.../speed`): keep each coordinate's value under its name, drop its speed (the Motion's
+    velocities come from the values), and leave other labels as they are."""
+    out = {}
+    for label, values in table.items():
+        parts = label.strip("/").split("/")
+        if label.startswith("/jointset/") and len(parts) == 4 and parts[3] in ("value", "speed"):
+            if parts[3] == "value":
+                out[parts[2]] = values
+            continue
+        out[label] = values
+    return out
 
 
 @guarded_loader
