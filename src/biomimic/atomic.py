@@ -37,8 +37,8 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", crash_label: str = "")
         crash_point(f"{crash_label}_written")
 
 
-def write_atomic(path: str | os.PathLike, text: str) -> None:
-    with atomic_open(path) as f:
+def write_atomic(path: str | os.PathLike, text: str, crash_label: str = "") -> None:
+    with atomic_open(path, crash_label=crash_label) as f:
         f.write(text)
 
 

@@ -184,3 +184,44 @@ def test_an_output_folder_inside_the_sources_is_not_read_as_sources(tmp_path):
     retarget_dataset(src, src / "motions", cfg, progress=False)
     again = retarget_dataset(src, src / "motions", cfg, progress=False)
     assert sorted(r["clip"] for r in again) == sorted(p.stem for p in src.glob("*.c3d"))
+
+
+@pytest.fixture(scope="module")
+def three_clips(tmp_path_factory) -> Path:
+    src = tmp_path_factory.mktemp("three")
+    write_clips(src, "legs22", 3, seconds=0.3, fps=100.0, seed=7)
+    return src
+
+
+def _kept(rows):
+    return {r["clip"]: (r["frames"], r["site_rmse_m"]) for r in rows if r["status"] in ("done", "cached")}
+
+
+@pytest.mark.parametrize("point", ["motion_tmp", "motion_written", "cache_record_tmp", "cache_record_written:2",
+                                   "summary_tmp"])  # fmt: skip
+def test_retarget_killed_at_a_write_point_finishes_on_rerun(three_clips, tmp_path, point):
+    """The job converts in its own process (one worker), so the kill lands in it; the rerun
+    finishes with every clip as a clean run has it, and no temporary file left."""
+    clean = retarget_dataset(three_clips, tmp_path / "clean", DatasetConfig(workers=1), progress=False)
+    out = tmp_path / "lib"
+    env = dict(os.environ, BIOMIMIC_CRASH_AT=point)
+    killed = subprocess.run(_cli("retarget", str(three_clips), "--out", str(out), "--workers", "1"), env=env,
+                            capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert killed.returncode == -9, killed.stderr[-2000:]
+    rows = retarget_dataset(three_clips, out, DatasetConfig(workers=1), progress=False)
+    assert _kept(rows) == _kept(clean) and len(rows) == 3
+    assert not list(out.rglob("*.tmp"))
+    for row in rows:
+        Motion.load(out / row["file"])
+
+
+def test_a_worker_that_dies_is_a_failed_clip_not_a_dead_job(three_clips, tmp_path):
+    out = tmp_path / "lib"
+    env = dict(os.environ, BIOMIMIC_CRASH_AT="motion_tmp")  # every worker dies at its first save
+    result = subprocess.run(_cli("retarget", str(three_clips), "--out", str(out), "--workers", "2"), env=env,
+                            capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["error"] == 3 and all("worker process died" in r["error"] for r in summary["rows"])
+    rows = retarget_dataset(three_clips, out, DatasetConfig(workers=2), progress=False)  # and a rerun converts them
+    assert [r["status"] for r in rows] == ["done"] * 3

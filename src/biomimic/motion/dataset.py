@@ -21,6 +21,7 @@ import signal
 import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -248,7 +249,7 @@ def _convert_job(cfg: DatasetConfig, src: str, out: str, clip: str, key: str) ->
         rows.append(_row(name, "done", f"{name}.npz", motion))
     record = _cache_record(out_dir, clip)
     record.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(record, json.dumps({"key": key, "rows": rows}))
+    write_atomic(record, json.dumps({"key": key, "rows": rows}), crash_label="cache_record")
     return rows
 
 
@@ -303,9 +304,13 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
             _single_threaded_children(),
             ProcessPoolExecutor(workers, mp_context=ctx, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool,
         ):
-            futures = [pool.submit(_convert_job, cfg, s, str(out), c, k) for s, c, k in jobs]
+            futures = {pool.submit(_convert_job, cfg, s, str(out), c, k): c for s, c, k in jobs}
             for fut in as_completed(futures):
-                rows.extend(fut.result())
+                try:
+                    rows.extend(fut.result())
+                except BrokenProcessPool:  # a worker was killed or crashed: the job still reports
+                    died = "a worker process died before this clip was done (killed, or a crash); rerun to retry it"
+                    rows.append(_row(futures[fut], "error", error=died))
                 bar.update(1)
     else:
         for s, c, k in jobs:
@@ -348,7 +353,7 @@ def write_summary(out: Path, rows: list[dict], seconds: float) -> None:
     writer = csv.DictWriter(buf, fieldnames=SUMMARY_FIELDS)
     writer.writeheader()
     writer.writerows(rows)
-    write_atomic(out / "summary.csv", buf.getvalue())
+    write_atomic(out / "summary.csv", buf.getvalue(), crash_label="summary")
     counts = {s: sum(r["status"] == s for r in rows) for s in ("done", "cached", "error")}
     flagged = sum(bool(r["flagged"]) and r["status"] != "error" for r in rows)
     write_atomic(

@@ -168,7 +168,7 @@ class Motion:
             arrays["loop_offset"] = np.asarray(self.loop_offset, dtype=np.float64)
         if self.stance is not None:
             arrays["stance"] = np.asarray(self.stance, dtype=bool)
-        with atomic_open(path, "wb") as f:
+        with atomic_open(path, "wb", crash_label="motion") as f:
             np.savez_compressed(f, **arrays)
         return path
 
