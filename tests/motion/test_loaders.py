@@ -85,10 +85,12 @@ def test_y_up_source_is_turned_z_up(tmp_path, smplh_model):
 
 def test_smpl_files_without_a_model_name_the_setting(tmp_path, monkeypatch):
     monkeypatch.delenv(MODEL_PATH_ENV, raising=False)
-    with pytest.raises(MotionFormatError, match=MODEL_PATH_ENV):
+    with pytest.raises(MotionFormatError, match=MODEL_PATH_ENV) as err:
         load_amass(_amass(tmp_path / "clip.npz"))
-    with pytest.raises(MotionFormatError, match="gender 'male'"):
+    assert str(err.value).startswith(f"{tmp_path / 'clip.npz'}: ") and "--source.smpl-model" in str(err.value)
+    with pytest.raises(MotionFormatError, match="gender 'male'") as err:
         load_amass(_amass(tmp_path / "clip.npz"), model_path=str(tmp_path))
+    assert str(err.value).startswith(f"{tmp_path / 'clip.npz'}: ")
 
 
 def test_malformed_amass_files_name_the_field(tmp_path, smplh_model):
@@ -380,3 +382,21 @@ def test_opensim4_state_labels_name_the_coordinates(tmp_path, legs22):
     knee = legs22.model.jnt_qposadr[mujoco.mj_name2id(legs22.model, mujoco.mjtObj.mjOBJ_JOINT, "knee_angle_r")]
     np.testing.assert_allclose(m.qpos[:, knee], [0.3, 0.31, 0.32])  # legs22's knee flexes negative
     assert m.metadata["mapped_columns"] == ["knee_angle_r"]
+
+
+def test_a_duplicate_c3d_label_leaves_the_other_markers_usable(tmp_path):
+    import ezc3d
+
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = np.array([100.0])
+    c["parameters"]["POINT"]["LABELS"]["value"] = ("LASI", "LASI", "RASI", "SACR")
+    c.add_parameter("POINT", "UNITS", "mm")
+    pts = np.ones((4, 4, 5))
+    pts[:3] = np.arange(4 * 3 * 5, dtype=float).reshape(3, 4, 5)
+    c["data"]["points"] = pts
+    c.write(str(tmp_path / "dup.c3d"))
+    m = load_c3d(tmp_path / "dup.c3d")
+    assert m.names == ["LASI#1", "LASI#2", "RASI", "SACR"] and m.metadata["duplicate_labels"] == ["LASI"]
+    assert m.combine({"pelvis": ["RASI", "SACR"]}).num_frames == 5  # a map without LASI works
+    with pytest.raises(MotionFormatError, match=r"several points are labelled 'LASI' \(LASI#1, LASI#2\)"):
+        m.combine({"hip": ["LASI"]})

@@ -103,9 +103,15 @@ def load_c3d(
     if not unit:
         raise MotionFormatError(f"{path}: no POINT:UNITS parameter; state the unit (--source.unit mm)")
     unit_scale(unit)  # an unknown unit fails here, naming it
+    duplicated = sorted({name for name in labels if labels.count(name) > 1})
+    count: dict[str, int] = {}
+    for i, name in enumerate(labels):  # keep the file usable: a site map may not need them
+        if name in duplicated:
+            count[name] = count.get(name, 0) + 1
+            labels[i] = f"{name}#{count[name]}"
     pos = points[:3].transpose(2, 1, 0).copy()  # (T, M, 3)
     residuals = c.get("residuals")
     if residuals is not None and residuals.shape[1:] == (points.shape[1], points.shape[2]):
         pos[residuals[0].T < 0] = np.nan
-    meta = {"format": "c3d", "markers": len(labels), "file_unit": unit}
+    meta = {"format": "c3d", "markers": len(labels), "file_unit": unit, "duplicate_labels": duplicated}
     return MarkerSet(fps, labels, pos, None, str(path), meta).to_world(unit, up_axis)

@@ -76,6 +76,12 @@ class MarkerSet:
         return int(self.positions.shape[0])
 
     def index(self, name: str) -> int:
+        if name in self.metadata.get("duplicate_labels", ()):
+            copies = [n for n in self.names if n.startswith(f"{name}#")]
+            raise MotionFormatError(
+                f"{self.source or 'markers'}: several points are labelled {name!r} ({', '.join(copies)}); "
+                "name the one to use in --source.site-map"
+            )
         try:
             return self.names.index(name)
         except ValueError:

@@ -191,6 +191,14 @@ def resolve_model_path(model_path: str | None, gender: str, family: str) -> Path
     )
 
 
+def _model_for(clip: Path, model_path: str | None, gender: str, family: str, trust_pickle: bool) -> SMPLModel:
+    """The clip's model, with the clip named in any error (a folder job has many clips)."""
+    try:
+        return load_smpl_model(resolve_model_path(model_path, gender, family), trust_pickle)
+    except MotionFormatError as exc:
+        raise MotionFormatError(f"{clip}: {exc}") from exc
+
+
 def _read_params(path: Path) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise MotionFormatError(f"{path}: no such file")
@@ -268,7 +276,7 @@ def load_amass(
         raise MotionFormatError(f"{path}: 'poses' has {len(poses)} frames but 'trans' has {len(trans)}")
     betas = _field(data, "betas", path) if "betas" in data else np.zeros(10)
     rate = _frame_rate(data, path, fps)
-    model = load_smpl_model(resolve_model_path(model_path, _gender(data), "SMPLH"), trust_pickle)
+    model = _model_for(path, model_path, _gender(data), "SMPLH", trust_pickle)
     pose = poses.reshape(len(poses), -1, 3)
     if pose.shape[1] < model.num_joints:
         raise MotionFormatError(
@@ -330,7 +338,7 @@ def load_smplx(
     if betas.ndim == 2:  # per-frame betas in some exports: the subject's shape is constant
         betas = betas[0]
     rate = _frame_rate(data, path, fps)
-    model = load_smpl_model(resolve_model_path(model_path, _gender(data), "SMPLX"), trust_pickle)
+    model = _model_for(path, model_path, _gender(data), "SMPLX", trust_pickle)
     if model.num_joints != len(SMPLX_JOINTS):
         raise MotionFormatError(
             f"{path}: SMPL-X parameters need a 55-joint SMPL-X model, {model.path} has {model.num_joints}"
