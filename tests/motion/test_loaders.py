@@ -276,7 +276,7 @@ def test_csv_joint_angles_in_radians_without_time(tmp_path, legs22):
 
     c = tmp_path / "b.csv"
     c.write_text("hip_flexion_l,ankle_angle_l\n0.1,0.2\n0.2,0.1\n0.3,0.0\n")
-    with pytest.raises(MotionFormatError, match="--fps"):
+    with pytest.raises(MotionFormatError, match="--source.fps"):
         load_angle_csv(c, legs22, angle_unit="rad")
     m = load_angle_csv(c, legs22, angle_unit="rad", fps=50)
     j = mujoco.mj_name2id(legs22.model, mujoco.mjtObj.mjOBJ_JOINT, "hip_flexion_l")

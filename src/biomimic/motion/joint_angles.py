@@ -143,7 +143,7 @@ def _frame_rate(table: dict[str, np.ndarray], path: Path, fps: float | None) -> 
         return float(round(rate)) if abs(rate - round(rate)) < 1e-6 * rate else rate  # times printed rounded
     if fps:
         return float(fps)
-    raise MotionFormatError(f"{path}: no 'time' column; pass the frame rate with --fps")
+    raise MotionFormatError(f"{path}: no 'time' column; pass the frame rate with --source.fps")
 
 
 def table_to_motion(
@@ -195,7 +195,7 @@ def table_to_motion(
     if unknown:
         msg = f"{path}: columns with no joint in body {body.info.name!r}: {', '.join(unknown)}"
         if strict:
-            raise MotionFormatError(msg + " (--source.no-strict-columns drops them)")
+            raise MotionFormatError(msg + " (--source.strict-columns False drops them)")
         warnings.warn(msg + "; dropped", stacklevel=2)
     apply_joint_equalities(model, qpos)
     metadata = {"format": source_format, "source": str(path), "mapped_columns": used, "dropped_columns": unknown}
