@@ -58,11 +58,9 @@ class Eval:
 
     def execute(self) -> None:
         from biomimic.analysis.evaluate import evaluate, write_eval
-        from biomimic.runs import check_writable, default_output, resolve_run
+        from biomimic.runs import run_and_output
 
-        run = resolve_run(self.run)
-        out = default_output(run, self.out, "eval.json")
-        check_writable(out)
+        run, out = run_and_output(self.run, self.out, "eval.json")
         result = evaluate(run, self.num_envs, self.episode_steps, self.seed, self.checkpoint)
         path = write_eval(result, out)
         print(json.dumps(result, indent=2))
@@ -85,11 +83,9 @@ class Render:
 
     def execute(self) -> None:
         from biomimic.analysis.render import render
-        from biomimic.runs import check_writable, default_output, resolve_run
+        from biomimic.runs import run_and_output
 
-        run = resolve_run(self.run)
-        out = default_output(run, self.out, "policy.mp4")
-        check_writable(out)
+        run, out = run_and_output(self.run, self.out, "policy.mp4")
         path = render(
             run,
             out,
@@ -130,11 +126,9 @@ class Plot:
 
     def execute(self) -> None:
         from biomimic.analysis.plots import plot_learning_curves
-        from biomimic.runs import check_writable, default_output, resolve_run
+        from biomimic.runs import run_and_output
 
-        run = resolve_run(self.run)
-        out = default_output(run, self.out, "learning_curves.png")
-        check_writable(out)
+        run, out = run_and_output(self.run, self.out, "learning_curves.png")
         print(f"written: {plot_learning_curves(run, out)}")
 
 

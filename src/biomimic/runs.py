@@ -338,6 +338,15 @@ def default_output(run: Path, given: Path | None, name: str) -> Path:
     return Path(run) / name
 
 
+def run_and_output(name_or_run: str | os.PathLike, given: Path | None, name: str) -> tuple[Path, Path]:
+    """The run a command reads (a folder or a shipped name) and where its output goes
+    (`default_output`), checked writable before the work starts."""
+    run = resolve_run(name_or_run)
+    out = default_output(run, given, name)
+    check_writable(out)
+    return run, out
+
+
 def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
     """Copy a run's config and latest policy (actor, critic, normalizer; no optimizer) to `out`."""
     state = load_checkpoint(run_dir)

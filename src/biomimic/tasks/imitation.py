@@ -166,8 +166,7 @@ class ImitationTask:
     constructs its simulator)."""
 
     def __init__(self, cfg: ImitationConfig, body: Body, sim: Simulator):
-        check_imitation_config(cfg)
-        self.cfg = cfg
+        self.cfg = cfg  # checked by the registry (`check_imitation_config`) before it built body and sim
         floor = terrain_floor(cfg.terrain, cfg.terrain_height, cfg.terrain_seed, cfg.terrain_slope)
         self.body = body
         model = self.body.model

@@ -99,7 +99,7 @@ class ReferenceTrajectory:
         pos, mat = site_poses(model, m.qpos, site_ids)
         qpos, qvel = as_t(m.qpos), as_t(m.qvel)
         site_pos, site_mat = as_t(pos), as_t(mat)
-        root_quat = qpos[:, self.root_q + 3 : self.root_q + 7] if self.free_root else None
+        root_quat = ReferenceFrame(qpos, root_q=self.root_q).root_quat if self.free_root else None
         rel_site_pos = relative(root_quat, site_pos)
         # Velocity of the relative positions, by backward differences (wrapping if cyclic).
         prev = torch.roll(rel_site_pos, 1, dims=0)

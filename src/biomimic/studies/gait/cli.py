@@ -91,13 +91,12 @@ class Gait:
     """Report folder (default: RUN/gait; for a shipped policy gait-NAME, not inside the package)."""
 
     def execute(self) -> None:
-        from biomimic.runs import resolve_run
+        from biomimic.runs import run_and_output
         from biomimic.studies.gait.report import gait_report
 
-        run = resolve_run(self.run)
-        default_out = run / "gait" if run == Path(self.run) else Path(f"gait-{self.run}")
+        run, out = run_and_output(self.run, self.out, "gait")
         terrains = ("level", "rough") if self.terrain == "both" else (self.terrain,)
-        path, results = gait_report(run, terrains, self.config, self.out or default_out)
+        path, results = gait_report(run, terrains, self.config, out)
         _print_gait(results, self.config.seconds)
         print(f"written: {path}")
 
