@@ -54,6 +54,13 @@ def test_a_crafted_checkpoint_runs_no_code(entry, tmp_path, capsys):
     assert len(errors) == 1 and "refused" in errors[0], errors
 
 
+def test_a_damaged_checkpoint_is_not_called_crafted(tmp_path):
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "latest.pt").write_bytes(b"\x00garbage")
+    with pytest.raises(CheckpointError, match="not a checkpoint file, or a damaged one"):
+        runs.load_checkpoint(tmp_path)
+
+
 def test_checkpoints_of_earlier_versions_still_load():
     for name in runs.shipped_policies():  # written with numpy's random state as an array
         state = runs.load_checkpoint(runs.shipped_policy(name))

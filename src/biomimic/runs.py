@@ -21,7 +21,9 @@ import dataclasses
 import fcntl
 import json
 import os
+import pickle
 import random
+import re
 import shutil
 import tempfile
 import typing
@@ -80,8 +82,10 @@ def safe_load(path: Path) -> dict:
             state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        if "Unsupported global" in str(exc) or "weights_only" in str(exc).lower() or "allowlisted" in str(exc):
-            reason = "it holds objects other than tensors and numbers, which BioMimic never writes; refused"
+        if re.search(r"\bglobal\b", str(exc), re.IGNORECASE):  # the unpickler met a class or function
+            reason = "it names code or objects other than tensors and numbers, which BioMimic never writes; refused"
+        elif isinstance(exc, pickle.UnpicklingError):
+            reason = "not a checkpoint file, or a damaged one"
         raise CheckpointError(f"{path}: unreadable checkpoint ({reason})") from exc
     if not isinstance(state, dict) or not ("ppo" in state or "groups" in state) or "global_step" not in state:
         raise CheckpointError(f"{path}: unreadable checkpoint (not a BioMimic checkpoint: no policy or 'global_step')")
