@@ -20,7 +20,7 @@ from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig, Trainer
 from biomimic.motion.library import BUNDLED
 from biomimic.sim.threads import torch_threads
-from biomimic.tasks.imitation import ImitationConfig
+from biomimic.tasks.config import ImitationConfig
 from biomimic.tasks.registry import make_task
 
 

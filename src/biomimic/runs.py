@@ -166,6 +166,9 @@ def config_from_dict(cls, data: dict):
         if dataclasses.is_dataclass(hint):
             if not isinstance(value, dict):
                 raise TypeError(f"{f.name!r} must be a table of settings, got {value!r}")
+            if hasattr(hint, "config_class"):  # a family of configs: the table names its member
+                value = dict(value)
+                hint = hint.config_class(value)
             value = config_from_dict(hint, value)
         elif typing.get_origin(hint) is tuple:
             value = tuple(value)

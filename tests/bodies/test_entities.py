@@ -37,7 +37,7 @@ def test_each_entity_reads_back_its_own_state(pair):
     a, b = _poses()
     qpos = np.tile(scene.model.qpos0, (2, 1))
     qpos[:, sup.qpos], qpos[:, rec.qpos] = a, b
-    sim.reset(torch.arange(2), torch.tensor(qpos, dtype=torch.float32), torch.zeros(2, scene.model.nv))
+    sim.reset(torch.ones(2, dtype=torch.bool), torch.tensor(qpos, dtype=torch.float32), torch.zeros(2, scene.model.nv))
     s = sim.state()
     for index, pose in ((sup, a), (rec, b)):
         e = s.entity(index)
@@ -59,7 +59,7 @@ def test_actions_reach_only_their_entity(pair):
     a, b = _poses()
     qpos = np.tile(scene.model.qpos0, (2, 1))
     qpos[:, sup.qpos], qpos[:, rec.qpos] = a, b
-    sim.reset(torch.arange(2), torch.tensor(qpos, dtype=torch.float32), torch.zeros(2, scene.model.nv))
+    sim.reset(torch.ones(2, dtype=torch.bool), torch.tensor(qpos, dtype=torch.float32), torch.zeros(2, scene.model.nv))
     ctrl = torch.zeros(2, scene.model.nu)
     ctrl[:, sup.actuators] = 1.0  # full excitation of the supporter's muscles only
     assert sup.num_actuators == rec.num_actuators == 22

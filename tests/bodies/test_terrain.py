@@ -60,7 +60,7 @@ def test_a_ground_variant_is_the_model_compiled_on_that_ground():
     variants = GroundVariants(terrain_heights(base, RoughTerrain(seed=5))[None], np.array([0.7]))
     sim = MujocoCPUSimulator(base, 2, body.control_substeps, body.mimic_site_ids, nthread=1)
     sim.set_ground_variants(variants)
-    sim.assign_variants(torch.tensor([1]), torch.tensor([0]))
+    sim.assign_variants(torch.tensor([False, True]), torch.tensor([0, 0]))
     variant = sim.batch.get_model(1)
     np.testing.assert_array_equal(variant.hfield_data, compiled.hfield_data)
     assert not np.array_equal(base.hfield_data, compiled.hfield_data)  # the base is left as it was

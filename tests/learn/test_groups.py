@@ -33,7 +33,7 @@ class TwoStanders:
         self.t = torch.zeros(num_envs, dtype=torch.long)
         self.returns = torch.zeros(num_envs)
         self.act_dims = {a: s.entities[a].num_actuators for a in self.agents}
-        self._reset(torch.arange(num_envs))
+        self._reset(torch.ones(num_envs, dtype=torch.bool))
         self.obs_layouts = {a: ObsLayout.of(self._terms(a)) for a in self.agents}
 
     def _terms(self, agent):
@@ -41,16 +41,17 @@ class TwoStanders:
         e = self.sim.state().entity(index)
         return [("root_height", e.root_height.unsqueeze(1)), ("joint_pos", e.qpos[:, index.joint_q])]
 
-    def _reset(self, ids):
-        qpos = torch.as_tensor(self.start[ids.numpy()], dtype=torch.float32)
-        self.sim.reset(ids, qpos, torch.zeros(len(ids), self.scene.model.nv))
-        self.t[ids], self.returns[ids] = 0, 0.0
+    def _reset(self, mask):
+        qpos = torch.as_tensor(self.start, dtype=torch.float32)
+        self.sim.reset(mask, qpos, torch.zeros(self.num_envs, self.scene.model.nv))
+        self.t = torch.where(mask, 0, self.t)
+        self.returns = torch.where(mask, 0.0, self.returns)
 
     def _observe(self):
         return {a: concat(self._terms(a)) for a in self.agents}
 
     def reset(self):
-        self._reset(torch.arange(self.num_envs))
+        self._reset(torch.ones(self.num_envs, dtype=torch.bool))
         return self._observe()
 
     def step(self, actions):
@@ -66,11 +67,9 @@ class TwoStanders:
         truncated = ~terminated & (self.t >= 20)
         self.returns += reward["left"]
         done = terminated | truncated
-        final = self._observe() if truncated.any() else None
-        episodes = Episodes(self.returns[done].clone(), self.t[done].clone(), truncated[done].clone())
-        ids = torch.nonzero(done).flatten()
-        if len(ids):
-            self._reset(ids)
+        final = self._observe()
+        episodes = Episodes(done, self.returns.clone(), self.t.clone(), truncated)
+        self._reset(done)
         return StepResult(self._observe(), reward, terminated, truncated, final, episodes, {}, {}, unstable.sum())
 
 

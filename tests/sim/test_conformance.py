@@ -53,17 +53,35 @@ def test_batched_state_shapes(backend, legs22):
     assert s.sensordata.shape == (3, m.nsensordata)
 
 
+def _mask(n: int, ids) -> torch.Tensor:
+    mask = torch.zeros(n, dtype=torch.bool)
+    mask[torch.as_tensor(list(ids), dtype=torch.long)] = True
+    return mask
+
+
 def test_reset_sets_given_states(backend, legs22, walk):
+    """Rows of the mask take their states; the others keep theirs, whatever their rows hold."""
     sim = _make(backend, legs22)
+    before = sim.state().qpos.clone()
     ids = torch.tensor([1, 3])
-    q = torch.as_tensor(walk.qpos[[10, 50]], dtype=torch.float32)
-    v = torch.as_tensor(walk.qvel[[10, 50]], dtype=torch.float32)
-    sim.reset(ids, q, v)
+    q = torch.full((4, legs22.model.nq), float("nan"))  # unmasked rows are never read
+    v = torch.full((4, legs22.model.nv), float("nan"))
+    q[ids] = torch.as_tensor(walk.qpos[[10, 50]], dtype=torch.float32)
+    v[ids] = torch.as_tensor(walk.qvel[[10, 50]], dtype=torch.float32)
+    sim.reset(_mask(4, ids), q, v)
     s = sim.state()
-    torch.testing.assert_close(s.qpos[ids], q, atol=1e-6, rtol=0)
-    torch.testing.assert_close(s.qvel[ids], v, atol=1e-5, rtol=0)
+    torch.testing.assert_close(s.qpos[ids], q[ids], atol=1e-6, rtol=0)
+    torch.testing.assert_close(s.qvel[ids], v[ids], atol=1e-5, rtol=0)
+    torch.testing.assert_close(s.qpos[[0, 2]], before[[0, 2]], atol=0, rtol=0)
     # Site positions are recomputed for the new pose.
     assert abs(float(s.site_pos[1, 0, 0]) - walk.site_pos[10, 0, 0]) < 1e-5
+
+
+def test_reset_takes_a_mask_over_the_batch(backend, legs22):
+    sim = _make(backend, legs22)
+    q = torch.as_tensor(legs22.model.qpos0, dtype=torch.float32).expand(4, -1)
+    with pytest.raises(ValueError, match=r"\(4,\) bool mask"):
+        sim.reset(torch.tensor([0, 1]), q, torch.zeros(4, legs22.model.nv))
 
 
 def test_unstable_simulation_is_flagged_not_raised(backend, legs22):
@@ -80,7 +98,7 @@ def test_reset_rejects_nan_state(backend, legs22):
     q = torch.as_tensor(legs22.model.qpos0, dtype=torch.float32)[None].clone()
     q[0, 5] = float("nan")
     with pytest.raises(ValueError, match=r"environments \[0\]"):
-        sim.reset(torch.tensor([0]), q, torch.zeros(1, legs22.model.nv))
+        sim.reset(_mask(4, [0]), q.expand(4, -1), torch.zeros(4, legs22.model.nv))
 
 
 def test_site_velocity_matches_mujoco(backend, legs22, walk):
@@ -88,7 +106,7 @@ def test_site_velocity_matches_mujoco(backend, legs22, walk):
     sim = _make(backend, legs22, 2)
     q = torch.as_tensor(walk.qpos[[100, 300]], dtype=torch.float32)
     v = torch.as_tensor(walk.qvel[[100, 300]], dtype=torch.float32)
-    sim.reset(torch.tensor([0, 1]), q, v)
+    sim.reset(_mask(2, [0, 1]), q, v)
     sim.step(torch.full((2, legs22.model.nu), 0.3))
     state = sim.state()
     data = mujoco.MjData(legs22.model)
@@ -105,7 +123,7 @@ def test_site_velocity_matches_mujoco(backend, legs22, walk):
 def test_foot_forces_from_touch_sensors(backend, legs22, walk):
     sim = _make(backend, legs22, 1, nthread=1)
     q = torch.as_tensor(walk.qpos[[0]], dtype=torch.float32)
-    sim.reset(torch.tensor([0]), q, torch.zeros(1, legs22.model.nv))
+    sim.reset(_mask(1, [0]), q, torch.zeros(1, legs22.model.nv))
     for _ in range(5):
         sim.step(torch.full((1, legs22.model.nu), 0.2))
     force = sim.state().foot_force
@@ -125,10 +143,10 @@ def test_ground_variants_change_only_their_environments(backend):
                         terrain_heights(body.model, RoughTerrain(seed=3, flat_start=0.0))])  # fmt: skip
     sim = _make(backend, body, 4)
     sim.set_ground_variants(GroundVariants(heights, np.array([1.0, 0.3])))
-    sim.assign_variants(torch.tensor([0, 1, 2, 3]), torch.tensor([0, 0, 1, 1]))
+    sim.assign_variants(_mask(4, [0, 1, 2, 3]), torch.tensor([0, 0, 1, 1]))
     q = torch.as_tensor(load_motion("walk", "legs22").qpos[[0, 0, 0, 0]], dtype=torch.float32)
     q[:, 0] = 3.0  # over the bumps
-    sim.reset(torch.arange(4), q, torch.zeros(4, body.model.nv))
+    sim.reset(_mask(4, [0, 1, 2, 3]), q, torch.zeros(4, body.model.nv))
     for _ in range(30):
         sim.step(torch.full((4, body.model.nu), 0.3))
     s = sim.state()

@@ -50,7 +50,7 @@ def test_walk_level_fine_tunes_a_plain_imitation_run_with_the_phase_as_new_input
 
     from biomimic.learn.ppo import PPO
     from biomimic.learn.train import TrainConfig
-    from biomimic.tasks.imitation import ImitationConfig
+    from biomimic.tasks.config import ImitationConfig
 
     plain = train(_small(TrainConfig(task=ImitationConfig(body="legs22")), tmp_path, "plain", 8 * 16))
     saved = load_checkpoint(plain)["groups"]["legs22"]

@@ -94,7 +94,7 @@ def test_demo_writes_a_video_and_a_report(tmp_path, capsys):
 def test_export_policy_writes_a_small_run_folder(tmp_path):
     from biomimic.learn.train import TrainConfig, load_run_config, train
     from biomimic.runs import export_policy, load_checkpoint
-    from biomimic.tasks.imitation import ImitationConfig
+    from biomimic.tasks.config import ImitationConfig
 
     cfg = TrainConfig(task=ImitationConfig(num_envs=4, nthread=1), runs_dir=str(tmp_path), run_name="r", progress=False)
     cfg.ppo.total_steps, cfg.ppo.rollout_steps = 4 * 16, 16

@@ -1,29 +1,42 @@
-"""The gait task's two recipes: observations, reward terms and the fall termination."""
+"""The gait study's two recipes: observations, reward terms and the fall termination."""
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import pytest
 import torch
 
 from biomimic.errors import ConfigError
-from biomimic.tasks.gait import THESIS_JOINTS, GaitTask, quat_error
-from biomimic.tasks.imitation import GaitOptions, ImitationConfig
+from biomimic.tasks.recipes.gait import THESIS_JOINTS, GaitConfig, GaitOptions, feet_crossed, quat_error, velocity_goal
 from biomimic.tasks.registry import make_task
+from biomimic.tasks.terms import root_frame
 
 
 def _step(task, action):
     return task.step({task.agent: action})
 
 
-def _task(recipe: str, **kw) -> GaitTask:
-    return make_task(ImitationConfig(num_envs=8, nthread=1, gait=GaitOptions(recipe=recipe), **kw))
+def _task(recipe: str, **kw):
+    return make_task(GaitConfig(recipe=recipe, num_envs=8, nthread=1, **kw))
 
 
-@pytest.mark.parametrize("recipe", ["thesis", "tracking"])
+def _gait(num_envs: int = 8, **options):
+    return make_task(GaitConfig(num_envs=num_envs, nthread=1, gait=GaitOptions(**options)))
+
+
+def _term(terms, name):
+    return next(t for t in terms if t.name == name)
+
+
+def _gait_qadr(task) -> torch.Tensor:
+    names = task.entity.joint_names
+    return torch.as_tensor(task.entity.joint_q[[names.index(n) for n in THESIS_JOINTS]])
+
+
+@pytest.mark.parametrize("recipe", ["thesis", "gait-tracking"])
 def test_recipes_step_and_report_their_terms(recipe):
     task = _task(recipe)
-    assert isinstance(task, GaitTask)
     obs = task.reset()[task.agent]
     assert obs.shape == (8, task.obs_dim) and torch.isfinite(obs).all()
     result = _step(task, torch.zeros(8, task.act_dim))
@@ -45,7 +58,8 @@ def test_thesis_episodes_end_only_when_the_pelvis_falls():
             break
     assert ended_early.all()
     s = task.sim.state()
-    assert task.fall_height == pytest.approx(0.86 * 0.93, abs=0.06)
+    fall_height = _term(task.recipe.terminations, "fell").params["height"]
+    assert fall_height == pytest.approx(0.86 * 0.93, abs=0.06)
     assert torch.isfinite(s.qpos).all()
 
 
@@ -57,28 +71,26 @@ def test_quat_error_small_angles():
     torch.testing.assert_close(quat_error(-q, q_ref), torch.tensor([[0.0, a, 0.0]]))  # same rotation
 
 
-@pytest.mark.parametrize("recipe", ["thesis", "tracking"])
-def test_on_the_reference_the_goal_is_met_and_feet_do_not_cross(recipe):
+def test_on_the_reference_the_goal_is_met_and_feet_do_not_cross():
     """The reference walk itself, played back, earns the full velocity goal and never crosses
-    its feet: both terms are read in the heading frame, whatever the body's forward axis."""
-    task = _task(recipe)
-    n = int(task.ref.lengths[0])
-    frames = torch.arange(n)
-    ref = task.ref.at(frames)
-    frame = task._frame(ref.root_quat, ref.site_pos)
-    goal = task._velocity_goal(ref, frame, ref)
-    assert goal.mean() > 0.8  # not 1: the goal wants no sideways speed, and the pelvis sways
-    assert not task._feet_crossed(frame).any()
+    its feet: both terms are read in the heading frame, whatever the body's forward axis. The
+    terms are pure functions of a context, so the reference can stand in for the simulation."""
+    task = _task("thesis")
+    ref = task.ref.at(torch.arange(int(task.ref.lengths[0])))
+    frame = root_frame(ref.root_quat, ref.site_pos, task.forward_axis)
+    ctx = SimpleNamespace(state=ref, frame=frame, ref=ref)
+    assert velocity_goal(ctx).mean() > 0.8  # not 1: the goal wants no sideways speed, and the pelvis sways
+    assert not feet_crossed(ctx, **_term(task.recipe.factors, "feet_crossed").params).any()
     walking_sideways = ref.qvel.clone()
     walking_sideways[:, :2] = ref.qvel[:, :2].flip(1)  # swap world x and y: forward becomes sideways
-    assert task._velocity_goal(dataclasses.replace(ref, qvel=walking_sideways), frame, ref).mean() < 0.1
+    sideways = SimpleNamespace(state=dataclasses.replace(ref, qvel=walking_sideways), frame=frame, ref=ref)
+    assert velocity_goal(sideways).mean() < 0.1
 
 
 def test_effort_costs_the_mean_squared_activation():
     """Same starts, same excitations: the effort-weighted reward is lower by exactly
     weight x mean(act^2), and more so for a policy that excites every muscle fully."""
-    plain = make_task(ImitationConfig(num_envs=8, nthread=1, gait=GaitOptions(recipe="tracking")))
-    costly = make_task(ImitationConfig(num_envs=8, nthread=1, gait=GaitOptions(recipe="tracking", effort_weight=0.5)))
+    plain, costly = _gait(), _gait(effort_weight=0.5)
     gaps = []
     for level in (-1.0, 1.0):  # excitation 0, then 1
         plain.reset(), costly.reset()
@@ -97,10 +109,7 @@ def test_angle_term_scores_the_gait_joint_angles():
     """Same starts, same excitations: with the angle term the reward is (1 - goal - angle weight)
     x tracking + goal weight x goal + angle weight x exp(-k mean squared error of the eight gait
     angles); tracking and goal per environment come from runs with goal weight 0 and 0.2."""
-    tasks = [
-        make_task(ImitationConfig(num_envs=8, nthread=1, gait=GaitOptions(recipe="tracking", **kw)))
-        for kw in ({"goal_weight": 0.0}, {}, {"angle_weight": 0.3, "angle_scale": 40.0})
-    ]
+    tasks = [_gait(**kw) for kw in ({"goal_weight": 0.0}, {}, {"angle_weight": 0.3, "angle_scale": 40.0})]
     rewards, infos = [], []
     for task in tasks:
         task.reset()
@@ -110,7 +119,7 @@ def test_angle_term_scores_the_gait_joint_angles():
     goal = (rewards[1] - 0.8 * tracking) / 0.2
     angled = tasks[2]
     ref = angled.ref.at(angled.start + angled.t, angled.clip)  # the frame the step was scored on
-    qadr = angled.thesis_qadr
+    qadr = _gait_qadr(angled)
     err = (angled.sim.state().qpos[:, qadr] - ref.qpos[:, qadr]).square().mean(1)
     assert err.min() > 0  # limp muscles: the angles have left the reference
     angles = torch.exp(-40.0 * err)
@@ -124,12 +133,12 @@ def test_angle_joint_weights_scale_each_joints_squared_error():
     other angles once; a zero factor leaves that joint out."""
     rewards, errors = {}, {}
     for factors in ((1.0, 1.0, 4.0, 1.0), (0.0, 0.0, 1.0, 0.0)):
-        gait = GaitOptions(recipe="tracking", angle_weight=0.3, angle_joint_weights=factors)
-        task = make_task(ImitationConfig(num_envs=4, nthread=1, gait=gait))
+        task = _gait(4, angle_weight=0.3, angle_joint_weights=factors)
         task.reset()
         terms = _step(task, torch.zeros((4, task.act_dim))).terms
         ref = task.ref.at(task.start + task.t, task.clip)
-        errors[factors] = (task.sim.state().qpos[:, task.thesis_qadr] - ref.qpos[:, task.thesis_qadr]).square()
+        qadr = _gait_qadr(task)
+        errors[factors] = (task.sim.state().qpos[:, qadr] - ref.qpos[:, qadr]).square()
         rewards[factors] = terms["angles"]
     sq = errors[(1.0, 1.0, 4.0, 1.0)]
     knees = [THESIS_JOINTS.index(f"knee_angle_{s}") for s in "rl"]
@@ -144,21 +153,16 @@ def test_angle_joint_weights_scale_each_joints_squared_error():
 @pytest.mark.parametrize("factors", [(1.0, 1.0, -1.0, 1.0), (1.0, 1.0, 4.0)])
 def test_angle_joint_weights_must_be_four_non_negative_factors(factors):
     with pytest.raises(ConfigError, match="angle_joint_weights must be 4 factors >= 0"):
-        gait = GaitOptions(recipe="tracking", angle_weight=0.3, angle_joint_weights=factors)
-        make_task(ImitationConfig(num_envs=2, nthread=1, gait=gait))
+        _gait(2, angle_weight=0.3, angle_joint_weights=factors)
 
 
 @pytest.mark.parametrize("goal, angle", [(0.8, 0.3), (-0.1, 0.0), (0.2, -0.5)])
 def test_gait_weights_out_of_range_are_config_errors(goal, angle):
     with pytest.raises(ConfigError, match="angle_weight"):
-        make_task(
-            ImitationConfig(
-                num_envs=2, nthread=1, gait=GaitOptions(recipe="tracking", goal_weight=goal, angle_weight=angle)
-            )
-        )
+        _gait(2, goal_weight=goal, angle_weight=angle)
 
 
 @pytest.mark.parametrize("options", [{"effort_weight": -0.1}, {"angle_scale": 0.0}, {"angle_scale": -40.0}])
 def test_a_negative_effort_or_angle_scale_is_a_config_error(options):
     with pytest.raises(ConfigError, match="effort_weight must be >= 0 and angle_scale > 0"):
-        make_task(ImitationConfig(num_envs=2, nthread=1, gait=GaitOptions(recipe="tracking", **options)))
+        _gait(2, **options)

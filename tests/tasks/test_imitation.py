@@ -55,10 +55,11 @@ def test_terminates_when_the_body_leaves_the_reference(task):
     s = task.sim.state()
     q, v = s.qpos.clone(), s.qvel.clone()
     q[2, 0] += 1.0  # pelvis a metre off the reference
-    task.sim.reset(torch.tensor([2]), q[2:3], v[2:3])
+    task.sim.reset(torch.arange(6) == 2, q, v)
     result = _step(task, torch.zeros(6, task.act_dim))
     assert result.terminated.tolist() == [False, False, True, False, False, False]
-    assert result.episodes.lengths.tolist() == [1]
+    assert result.episodes.done.tolist() == result.terminated.tolist()
+    assert result.episodes.ended()["lengths"].tolist() == [1]
     assert task.t[2] == 0  # that environment was reset
 
 
@@ -72,7 +73,7 @@ def test_truncates_at_max_episode_steps():
     for _ in range(3):
         result = _step(task, torch.zeros(2, task.act_dim))
     assert result.truncated.all() and not result.terminated.any()
-    assert result.episodes.success.all() and result.final_obs[task.agent].shape == (2, task.obs_dim)
+    assert result.episodes.done.all() and result.episodes.success.all() and result.final_obs[task.agent].shape == (2, task.obs_dim)
 
 
 def test_nan_in_simulation_resets_that_environment(task):
@@ -103,7 +104,7 @@ def test_ground_variants_give_episodes_their_own_terrain_and_friction():
     assert (task.body.model.geom_friction[:, 0] == 1.0).all()  # the shared body model is untouched
     drawn = set()
     for _ in range(30):  # later episodes draw variants at random
-        task._reset_envs(torch.tensor([0]))
+        task._reset_where(torch.arange(6) == 0)
         drawn.add(round(float(batch.get_model(0).geom_friction[0, 0]), 6))
     assert drawn == set(mu.round(6))
     for _ in range(5):
@@ -148,7 +149,7 @@ def test_follow_radius_pulls_the_reference_along_with_a_lagging_body():
             torch.testing.assert_close(followed.qpos[:, :3] - ref.qpos[:, :3], shift)
             torch.testing.assert_close(followed.site_pos - ref.site_pos, shift[:, None, :].expand_as(ref.site_pos))
             assert (shift[:, 2] == 0).all() and (followed.rel_site_pos == ref.rel_site_pos).all()
-            task._reset_envs(torch.tensor([2]))
+            task._reset_where(torch.arange(3) == 2)
             assert (task.anchor[2] == 0).all() and (task.anchor[1] == 0).all()
         else:
             torch.testing.assert_close(gap, lag.norm(dim=1))

@@ -6,7 +6,7 @@ import torch
 from biomimic.motion.dataset import DatasetConfig, retarget_dataset
 from biomimic.motion.synthetic import write_clips
 from biomimic.runs import load_checkpoint
-from biomimic.tasks.imitation import ImitationConfig
+from biomimic.tasks.config import ImitationConfig
 from biomimic.tasks.registry import make_task
 from biomimic.tasks.sampling import ClipSampler
 

@@ -1,9 +1,21 @@
+"""Reward and termination terms as pure functions of a step context, and how a recipe combines them."""
+
 import math
+from types import SimpleNamespace
 
 import torch
 
+from biomimic.tasks.config import ImitationConfig
 from biomimic.tasks.geometry import heading_rotation, quat_to_mat, rotation_angle
-from biomimic.tasks.rewards import RewardScales, RewardWeights, mean_sq, mean_sq_norm, tracking_reward
+from biomimic.tasks.recipes.tracking import deviation_terminations, tracking_rewards
+from biomimic.tasks.terms import DoneTerm, Recipe, RewardFactor, RewardTerm, mean_sq, mean_sq_norm
+
+ERRORS = ("qpos", "qvel", "root_pos", "root_vel", "site_pos", "site_ori", "site_vel")
+
+
+def _tracking(errors: dict) -> tuple[torch.Tensor, dict]:
+    recipe = Recipe(observations=(), rewards=tuple(tracking_rewards(ImitationConfig())), terminations=())
+    return recipe.reward(SimpleNamespace(errors=errors))
 
 
 def test_errors_by_hand():
@@ -16,11 +28,12 @@ def test_errors_by_hand():
 
 
 def test_perfect_tracking_earns_the_sum_of_weights():
-    zero = {k: torch.zeros(3) for k in ("qpos", "qvel", "root_pos", "root_vel", "site_pos", "site_ori", "site_vel")}
-    total, terms = tracking_reward(zero, RewardWeights(), RewardScales())
+    zero = {k: torch.zeros(3) for k in ERRORS}
+    total, terms = _tracking(zero)
     torch.testing.assert_close(total, torch.full((3,), 1.11))
+    assert set(terms) == set(ERRORS)
     errs = dict(zero, site_pos=torch.tensor([0.0, 0.01, 0.1]))
-    total2, terms2 = tracking_reward(errs, RewardWeights(), RewardScales())
+    total2, terms2 = _tracking(errs)
     expected = 1.11 - 0.6 + 0.6 * torch.exp(-40.0 * torch.tensor([0.0, 0.01, 0.1]))
     torch.testing.assert_close(total2, expected)
     assert total2[0] > total2[1] > total2[2]
@@ -36,3 +49,36 @@ def test_rotations():
         H[0] @ R[0] @ torch.tensor([1.0, 0.0, 0.0]), torch.tensor([1.0, 0.0, 0.0]), atol=1e-6, rtol=0
     )
     torch.testing.assert_close(rotation_angle(R, torch.eye(3)[None]), torch.tensor([yaw]), atol=1e-4, rtol=0)
+
+
+def test_a_recipe_sums_weighted_terms_and_applies_its_factors():
+    """total = prod(factor where its condition holds) * sum(weight * term); a factor is logged
+    as the share of environments it held in."""
+    ctx = SimpleNamespace(x=torch.tensor([0.0, 1.0, 2.0]))
+    recipe = Recipe(
+        observations=(),
+        rewards=(
+            RewardTerm("a", lambda c: c.x, 0.5),
+            RewardTerm("b", lambda c, k: torch.exp(-k * c.x), 2.0, {"k": 1.0}),
+            RewardTerm("cost", lambda c: c.x.square(), -0.1),
+        ),
+        terminations=(),
+        factors=(RewardFactor("big", lambda c: c.x > 1.5, 0.5),),
+    )
+    total, terms = recipe.reward(ctx)
+    x = ctx.x
+    expected = (0.5 * x + 2.0 * torch.exp(-x) - 0.1 * x.square()) * torch.tensor([1.0, 1.0, 0.5])
+    torch.testing.assert_close(total, expected)
+    assert terms["big"].tolist() == [0.0, 0.0, 1.0]
+
+
+def test_terminations_are_any_of_their_terms():
+    cfg = ImitationConfig(site_deviation_threshold=0.3, root_deviation_threshold=0.4)
+    state = SimpleNamespace(qpos=torch.zeros(4, 1))
+    ctx = SimpleNamespace(
+        state=state, site_deviation=torch.tensor([0.1, 0.31, 0.1, 0.5]), root_deviation=torch.tensor([0.1, 0.1, 0.41, 0.5])
+    )
+    recipe = Recipe(observations=(), rewards=(), terminations=tuple(deviation_terminations(cfg)))
+    assert recipe.terminated(ctx).tolist() == [False, True, True, True]
+    none = Recipe(observations=(), rewards=(), terminations=(DoneTerm("never", lambda c: c.site_deviation < 0),))
+    assert not none.terminated(ctx).any()

@@ -4,8 +4,8 @@ import numpy as np
 import torch
 
 from biomimic.motion.library import load_motion
-from biomimic.tasks.imitation import GaitOptions, ImitationConfig
-from biomimic.tasks.observations import concat
+from biomimic.tasks.config import ImitationConfig
+from biomimic.tasks.recipes.gait import GaitConfig
 from biomimic.tasks.registry import make_task
 from biomimic.tasks.symmetry import BodyMirror, partner, task_mirrors
 
@@ -16,8 +16,8 @@ def test_partner_names():
 
 
 def test_mirrors_are_involutions():
-    for recipe in ("none", "tracking"):
-        task = make_task(ImitationConfig(num_envs=2, nthread=1, gait=GaitOptions(recipe=recipe)))
+    for cfg in (ImitationConfig(num_envs=2, nthread=1), GaitConfig(num_envs=2, nthread=1)):
+        task = make_task(cfg)
         obs_m, act_m = task_mirrors(task)
         x = torch.randn(5, task.obs_dim)
         torch.testing.assert_close(obs_m(obs_m(x)), x)
@@ -36,9 +36,8 @@ def test_a_mirrored_pose_observes_as_the_mirrored_observation():
     qvel[0, :6] = torch.tensor([0.8, 0.3, -0.1, 0.2, -0.4, 0.5])  # walking forward, turning, rolling
     qvel[1, :3] = torch.tensor(bm.M, dtype=torch.float32) @ qvel[0, :3]  # world velocity reflected
     qvel[1, 3:6] = torch.tensor(bm.pseudo_sign, dtype=torch.float32) * qvel[0, 3:6]  # body-frame spin
-    task.sim.reset(torch.arange(2), qpos, qvel)
-    s = task.sim.state().entity(task.entity)
-    obs = concat(task._observe(s, task._sim_frame(s)))
+    task.sim.reset(torch.ones(2, dtype=torch.bool), qpos, qvel)
+    obs = task._observe(task._context())
     obs_m, _ = task_mirrors(task)
     mirrored = obs_m(obs[:1])[0]
     cols = task.obs_layout.slices()
@@ -51,7 +50,7 @@ def test_a_mirrored_pose_observes_as_the_mirrored_observation():
     forces = cols["muscle_force"]
     torch.testing.assert_close(obs[1, forces], mirrored[forces], atol=2e-3, rtol=0.1)
     # Site positions of the mirrored pose are the mirrored site positions.
-    rel = task._sim_frame(s).rel_sites
+    rel = task._context().frame.rel_sites
     torch.testing.assert_close(rel[1], (rel[0] * torch.tensor(bm.heading_sign, dtype=torch.float32))[
         [[n for n, _ in body.info.mimic_sites].index(partner(n)) for n, _ in body.info.mimic_sites]
     ], atol=2e-3, rtol=1e-3)  # fmt: skip
@@ -62,7 +61,7 @@ def test_symmetry_loss_trains_and_is_logged(tmp_path):
     from biomimic.learn.train import train
     from biomimic.studies.gait.presets import preset
 
-    task = make_task(ImitationConfig(num_envs=4, nthread=1, gait=GaitOptions(recipe="tracking")))
+    task = make_task(GaitConfig(num_envs=4, nthread=1))
     ppo = PPO(task.obs_dim, task.act_dim, PPOConfig(init_log_std=-1.0))
     ppo.set_mirrors(*task_mirrors(task))
     obs = torch.randn(256, task.obs_dim)

@@ -27,8 +27,8 @@ from biomimic.learn.groups import PolicyGroup, saved_groups
 from biomimic.learn.ppo import PPO, PPOConfig, Rollout
 from biomimic.learn.widen import widen_inputs
 from biomimic.sim.threads import torch_threads
-from biomimic.tasks.imitation import ImitationConfig
-from biomimic.tasks.interface import VecTask
+from biomimic.tasks.config import ImitationConfig
+from biomimic.tasks.interface import Episodes, VecTask
 from biomimic.tasks.observations import checkpoint_layout, column_map
 from biomimic.tasks.registry import make_task
 
@@ -196,9 +196,7 @@ class Trainer:
                 for k, v in zip(keys, (nobs, action, logp, value, reward, done.float()), strict=True):
                     buf[agent][k].append(v)
             obs = result.obs
-            stats["returns"].append(result.episodes.returns)
-            stats["lengths"].append(result.episodes.lengths.float())
-            stats["success"].append(result.episodes.success.float())
+            stats["episodes"].append(result.episodes)
             stats["unstable"] = stats["unstable"] + result.unstable
             for k, v in result.metrics.items():
                 stats["metrics"][k] = stats["metrics"].get(k, 0.0) + v.nanmean()
@@ -218,7 +216,7 @@ class Trainer:
         rollouts and (collect, total) seconds."""
         t0 = time.perf_counter()
         zero = torch.zeros((), device=self.task.device)
-        stats = {"returns": [], "lengths": [], "success": [], "unstable": zero, "metrics": {}}
+        stats = {"episodes": [], "unstable": zero, "metrics": {}}
         for group in self.groups.values():
             group.ppo.set_progress(self.global_step / self.cfg.ppo.total_steps)
         with torch_threads(1):  # small tensors beside the physics threads (sim/threads.py)
@@ -266,7 +264,8 @@ class Trainer:
 
     def _metrics(self, stats, losses, rollouts, steps, collect_s, total_s) -> dict:
         T = self.cfg.ppo.rollout_steps
-        ended = {k: torch.cat(stats[k]) for k in ("returns", "lengths", "success")}
+        done = torch.cat([e.done for e in stats["episodes"]])
+        ended = {k: torch.cat([getattr(e, k) for e in stats["episodes"]])[done].float() for k in Episodes.FIELDS}
         mean = lambda x: float(x.mean()) if len(x) else float("nan")  # noqa: E731
         first = self.task.agents[0]
         row = {

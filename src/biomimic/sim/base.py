@@ -138,16 +138,19 @@ class Simulator(Protocol):
     control_dt: float
 
     def reset(
-        self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, act: torch.Tensor | None = None
+        self, env_mask: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, act: torch.Tensor | None = None
     ) -> None:
-        """Put environments `env_ids` into the given states (and recompute derived quantities)."""
+        """Put the environments of `env_mask` ((N,) bool) into their rows of the given (N, ...)
+        states (and recompute derived quantities); the other rows are ignored. A mask, not a
+        list, so callers keep fixed shapes and never read which environments ended."""
 
     def set_ground_variants(self, variants: GroundVariants) -> None:
         """The grounds environments can run on instead of the scene's own (terrain heights,
         friction); every environment starts on variant 0."""
 
-    def assign_variants(self, env_ids: torch.Tensor, variant_ids: torch.Tensor) -> None:
-        """Run environments `env_ids` on these variants from their next step on."""
+    def assign_variants(self, env_mask: torch.Tensor, variant_ids: torch.Tensor) -> None:
+        """Run the environments of `env_mask` on their entries of `variant_ids` (N,) from their
+        next step on."""
 
     def step(self, ctrl: torch.Tensor) -> torch.Tensor:
         """Apply `ctrl` (N, nu) for one control period; return a bool (N,) mask of environments

@@ -75,18 +75,19 @@ class MujocoCPUSimulator:
         return torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32)).to(self.device)
 
     def reset(
-        self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, act: torch.Tensor | None = None
+        self, env_mask: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, act: torch.Tensor | None = None
     ) -> None:
-        ids = env_ids.cpu().numpy().astype(np.int64)
+        ids = _rows(env_mask, self.num_envs)  # the physics is on the host: it reads the mask there
         if len(ids) == 0:
             return
-        if not (torch.isfinite(qpos).all() and torch.isfinite(qvel).all()):
+        qpos, qvel = qpos.detach().cpu().double().numpy()[ids], qvel.detach().cpu().double().numpy()[ids]
+        if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
             raise ValueError(f"reset state for environments {ids.tolist()} has NaN or infinite values")
         self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
-        self._qpos[ids] = qpos.detach().cpu().double().numpy()
-        self._qvel[ids] = qvel.detach().cpu().double().numpy()
+        self._qpos[ids] = qpos
+        self._qvel[ids] = qvel
         if act is not None and self.model.na:
-            self._act[ids] = act.detach().cpu().double().numpy()
+            self._act[ids] = act.detach().cpu().double().numpy()[ids]
         self.batch.forward(ids)
         if self._state is not None:  # after a reset only those rows changed
             self._stale = ids if self._stale is None else np.union1d(self._stale, ids)
@@ -113,10 +114,11 @@ class MujocoCPUSimulator:
             out.geom_friction[:, 0] = float(variants.friction[k])
         return out
 
-    def assign_variants(self, env_ids: torch.Tensor, variant_ids: torch.Tensor) -> None:
+    def assign_variants(self, env_mask: torch.Tensor, variant_ids: torch.Tensor) -> None:
         if not len(self._variants):
             raise ValueError("assign_variants before set_ground_variants: there are no variants to run on")
-        self._env_models[env_ids.cpu().numpy()] = self._variants[variant_ids.cpu().numpy()]
+        ids = _rows(env_mask, self.num_envs)
+        self._env_models[ids] = self._variants[variant_ids.cpu().numpy()[ids]]
         self.batch.set_models(list(self._env_models))  # model pointers only: cheap
 
     def step(self, ctrl: torch.Tensor) -> torch.Tensor:
@@ -175,3 +177,10 @@ class MujocoCPUSimulator:
             self._state = SimState(**updated)
         self._stale = None
         return self._state
+
+
+def _rows(env_mask: torch.Tensor, num_envs: int) -> np.ndarray:
+    mask = env_mask.detach().cpu().numpy()
+    if mask.dtype != np.bool_ or mask.shape != (num_envs,):
+        raise ValueError(f"environments are chosen by a ({num_envs},) bool mask, got {mask.dtype} {mask.shape}")
+    return np.flatnonzero(mask)

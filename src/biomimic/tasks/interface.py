@@ -13,7 +13,7 @@ a step is read back to the host.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import ClassVar, Protocol
 
 import torch
 
@@ -22,11 +22,19 @@ from biomimic.tasks.observations import ObsLayout
 
 @dataclass
 class Episodes:
-    """The episodes that ended in a step, one entry per environment that was done."""
+    """The episodes that ended in a step: rows of the batch where `done` holds (a mask, so the
+    step's tensors keep their shapes; read the other fields through it)."""
 
-    returns: torch.Tensor  # (E,) summed reward (of the task's first agent)
-    lengths: torch.Tensor  # (E,) control steps
-    success: torch.Tensor  # (E,) bool: ended by time or the clip's end, not by a failure
+    FIELDS: ClassVar[tuple[str, ...]] = ("returns", "lengths", "success")
+
+    done: torch.Tensor  # (N,) bool: an episode ended in this environment
+    returns: torch.Tensor  # (N,) its summed reward (of the task's first agent)
+    lengths: torch.Tensor  # (N,) its control steps
+    success: torch.Tensor  # (N,) bool: ended by time or the clip's end, not by a failure
+
+    def ended(self) -> dict[str, torch.Tensor]:
+        """The fields of the ended episodes only (reads the mask back: for logs and tests)."""
+        return {k: getattr(self, k)[self.done] for k in self.FIELDS}
 
 
 @dataclass

@@ -5,8 +5,8 @@ Whatever reads an observation by position (the symmetry loss's mirror map, a pol
 for new inputs, a viewer) reads it through the layout, so a term added, moved or renamed
 cannot silently shift the meaning of another term's columns.
 
-Each term's mirror kind (how it maps under a left-right reflection) is declared here with its
-name (`MIRROR_KINDS`), so the mirror map is built from the same list the observation is.
+Each term's mirror kind (how it maps under a left-right reflection) is declared with the term
+itself (`tasks/terms.ObsTerm`), so the mirror map is built from the same list the observation is.
 """
 
 from __future__ import annotations
@@ -16,28 +16,6 @@ from dataclasses import dataclass
 import torch
 
 from biomimic.errors import CheckpointError, ConfigError
-
-# term name -> how its columns mirror (see tasks/symmetry.py `term_mirror`)
-MIRROR_KINDS = {
-    "root_height": "scalar",
-    "gravity_b": "vectors",  # world -z in the root frame
-    "root_lin_vel_h": "heading_vectors",
-    "root_ang_vel_b": "pseudo_vectors",
-    "joint_pos": "joints",
-    "joint_vel": "joints",
-    "muscle_length": "muscles",
-    "muscle_velocity": "muscles",
-    "muscle_force": "muscles",
-    "muscle_activation": "muscles",
-    "ref_site_pos": "sites",  # future reference sites relative to the root, heading frame
-    "ref_site_error": "sites",
-    "ref_root_pos_h": "heading_vectors",
-    "ref_joint_pos": "joints",
-    "prev_action": "muscles",
-    "foot_force": "foot_sensors",
-    "gait_phase": "half_cycle",  # the mirrored walk is half a cycle on
-}
-
 
 @dataclass(frozen=True)
 class ObsLayout:

@@ -1,6 +1,5 @@
 """Building a task from its config, in one place: the scene, the simulator from the backend
-factory, then the task class the config asks for, so no task module imports another and no
-task constructs its simulator."""
+factory, then the task over them with its recipe's terms, so no task constructs its simulator."""
 
 from __future__ import annotations
 
@@ -9,11 +8,13 @@ import torch
 
 from biomimic.bodies import load_body
 from biomimic.sim.factory import make_simulator
-from biomimic.tasks.gait import GaitTask
-from biomimic.tasks.imitation import ImitationConfig, ImitationTask, check_imitation_config, terrain_floor
+from biomimic.tasks.config import ImitationConfig, check_imitation_config, terrain_floor
+from biomimic.tasks.imitation import ImitationTask
+from biomimic.tasks.recipes import recipe_config
 
 
 def make_task(cfg: ImitationConfig) -> ImitationTask:
+    cfg = recipe_config(cfg)
     check_imitation_config(cfg)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
@@ -28,5 +29,4 @@ def make_task(cfg: ImitationConfig) -> ImitationTask:
         nthread=cfg.nthread,
         device=cfg.device,
     )
-    task = GaitTask if cfg.gait.recipe != "none" else ImitationTask
-    return task(cfg, body, sim)
+    return ImitationTask(cfg, body, sim)

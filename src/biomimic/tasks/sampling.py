@@ -16,6 +16,9 @@ SAMPLING_MODES = ("adaptive", "uniform")
 
 
 class ClipSampler:
+    """Failure rates per clip (or clip segment), on the task's device: sampling and updates are
+    tensor operations over the whole batch, with no host round trip."""
+
     def __init__(
         self,
         num_clips: int,
@@ -23,6 +26,7 @@ class ClipSampler:
         floor: float = 0.05,
         smoothing: float = 0.1,
         generator: torch.Generator | None = None,
+        device: torch.device | str = "cpu",
     ):
         if mode not in SAMPLING_MODES:
             raise ConfigError(f"sampling must be one of {SAMPLING_MODES}, got {mode!r}")
@@ -30,8 +34,9 @@ class ClipSampler:
         self.floor = floor
         self.smoothing = smoothing
         self.generator = generator
+        self.device = torch.device(device)
         # Unknown clips count as hard: every clip is tried early on.
-        self.failure_rate = torch.ones(num_clips)
+        self.failure_rate = torch.ones(num_clips, device=self.device)
 
     def weights(self) -> torch.Tensor:
         if self.mode == "uniform":
@@ -44,17 +49,16 @@ class ClipSampler:
 
     def sample(self, count: int) -> torch.Tensor:
         if len(self.failure_rate) == 1:
-            return torch.zeros(count, dtype=torch.long)
+            return torch.zeros(count, dtype=torch.long, device=self.device)
         return torch.multinomial(self.weights(), count, replacement=True, generator=self.generator)
 
-    def update(self, clips: torch.Tensor, failed: torch.Tensor) -> None:
-        """Fold in finished episodes: `failed` is True for an early termination."""
-        if len(clips) == 0:
-            return
-        clips, failed = clips.cpu(), failed.cpu().float()
+    def update(self, clips: torch.Tensor, failed: torch.Tensor, ended: torch.Tensor | None = None) -> None:
+        """Fold in finished episodes: `failed` is True for an early termination; with `ended`
+        (a mask over the batch), only those rows are episodes that finished."""
         n = len(self.failure_rate)
-        count = torch.bincount(clips, minlength=n).float()
-        fails = torch.bincount(clips, weights=failed, minlength=n)
-        seen = count > 0
-        rate = fails[seen] / count[seen]
-        self.failure_rate[seen] += self.smoothing * (rate - self.failure_rate[seen])
+        ended = torch.ones_like(failed, dtype=torch.bool) if ended is None else ended
+        count = torch.bincount(clips, weights=ended.float(), minlength=n)
+        fails = torch.bincount(clips, weights=(failed & ended).float(), minlength=n)
+        rate = fails / count.clamp_min(1.0)
+        step = torch.where(count > 0, self.smoothing * (rate - self.failure_rate), 0.0)
+        self.failure_rate += step

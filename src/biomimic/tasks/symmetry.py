@@ -22,7 +22,6 @@ import torch
 
 from biomimic.errors import ConfigError
 from biomimic.motion.kinematics import SCALAR_JOINTS
-from biomimic.tasks.observations import MIRROR_KINDS
 
 
 @dataclass
@@ -146,7 +145,8 @@ class BodyMirror:
 
 def task_mirrors(task) -> tuple[Mirror, Mirror]:
     """(observation mirror, action mirror) for a task on a bilateral free-root body, built term by
-    term from the task's observation layout, each term by its kind (`MIRROR_KINDS`)."""
+    term from the task's observation layout, each term by the mirror kind its recipe's
+    `ObsTerm` declares."""
     body = task.body
     model = body.model
     if not body.free_root:
@@ -168,14 +168,15 @@ def task_mirrors(task) -> tuple[Mirror, Mirror]:
         "foot_sensors": lambda n: swap(foot_sensors),
         "half_cycle": lambda n: Mirror.of([0, 1], [-1.0, -1.0]),
     }
+    kinds = task.recipe.mirror_kinds
     parts = []
     for name, size in task.obs_layout.terms:
-        if name not in MIRROR_KINDS:
+        if kinds.get(name) is None:
             raise ConfigError(
-                f"observation term {name!r} has no mirror map (the 'thesis' recipe's terms have none yet: "
+                f"observation term {name!r} has no mirror map (some of the 'thesis' recipe's have none: "
                 "use --ppo.symmetry-coef 0)"
             )
-        mirror = by_kind[MIRROR_KINDS[name]](size)
+        mirror = by_kind[kinds[name]](size)
         if len(mirror) != size:
             raise ConfigError(f"the mirror map of observation term {name!r} covers {len(mirror)} of its {size} columns")
         parts.append(mirror)

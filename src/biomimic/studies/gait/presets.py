@@ -1,6 +1,6 @@
 """Training recipes a user runs with one command (`biomimic train-gait PRESET`).
 
-- `walk-level`: `legs22` on level ground, the gait task's `tracking` recipe (MuscleMimic tracking
+- `walk-level`: `legs22` on level ground, the task's `gait-tracking` recipe (MuscleMimic tracking
   reward plus a forward-velocity goal, a gait-angle term weighting the knee, an effort cost,
   fall termination, gait-phase input), PPO's mirror-symmetry loss and step-correlated
   exploration noise, the reference pulled along with the body
@@ -25,7 +25,7 @@ from __future__ import annotations
 from biomimic.errors import ConfigError
 from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig
-from biomimic.tasks.imitation import GaitOptions, ImitationConfig
+from biomimic.tasks.recipes.gait import GaitConfig, GaitOptions
 
 PRESETS = ("walk-level", "walk-rough")
 # The reference is pulled along with the body beyond 0.25 m (less than the 0.4 m root
@@ -56,7 +56,8 @@ FINE_TUNE_STD = 0.3
 def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> TrainConfig:
     tracking = recipe == "tracking"
     terms = dict(effort_weight=EFFORT, angle_weight=ANGLES, angle_joint_weights=ANGLE_JOINT_WEIGHTS)
-    gait = GaitOptions(recipe=recipe, **(terms if tracking else {}))
+    gait = GaitOptions(**(terms if tracking else {}))
+    task_recipe = "gait-tracking" if tracking else recipe
     # The tracking recipe adds the mirror-symmetry loss; the thesis had none (and its observation
     # layout has no mirror map yet).
     symmetry = 1.0 if tracking else 0.0
@@ -65,15 +66,21 @@ def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> T
     # Correlated noise belongs to the tracking recipe's stages; the thesis' PPO had white noise.
     noise = NOISE_CORRELATION if tracking else 0.0
     if name == "walk-level":
-        task = ImitationConfig(
-            body="legs22", motion="walk", gait=gait, follow_radius=FOLLOW, start_segments=START_SEGMENTS
+        task = GaitConfig(
+            recipe=task_recipe,
+            body="legs22",
+            motion="walk",
+            gait=gait,
+            follow_radius=FOLLOW,
+            start_segments=START_SEGMENTS,
         )
         ppo = PPOConfig(total_steps=14_000_000, symmetry_coef=symmetry, max_action_std=std_cap, noise_correlation=noise)
         return TrainConfig(task=task, ppo=ppo, init_from="" if scratch else "legs22-walk")
     if name == "walk-rough":
         # Sixteen terrains (seeds 0-15; the gait report walks on seeds from 100) and ground
         # friction 0.6-1.2 around the scene's 1.0: a gait for rough ground, not for one strip of it.
-        task = ImitationConfig(
+        task = GaitConfig(
+            recipe=task_recipe,
             body="legs22",
             motion="walk",
             gait=gait,

@@ -1,0 +1,56 @@
+"""Recipes: a task's term lists, built for one body and reference. A recipe is picked by name
+(`ImitationConfig.recipe`); its config class is the one that lists it in `RECIPES`."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+from biomimic.bodies.entity import EntityIndex
+from biomimic.errors import ConfigError
+from biomimic.tasks.config import ImitationConfig
+from biomimic.tasks.recipes.gait import GaitConfig, gait_tracking_recipe, thesis_recipe
+from biomimic.tasks.recipes.tracking import tracking_recipe
+from biomimic.tasks.reference import ReferenceTrajectory
+from biomimic.tasks.terms import Recipe
+
+
+@dataclass(frozen=True)
+class RecipeSetup:
+    """What a recipe is built from: the agent's body and the reference it tracks."""
+
+    body_name: str
+    entity: EntityIndex
+    free_root: bool
+    site_names: list[str]
+    foot_sensors: int
+    ref: ReferenceTrajectory
+    device: torch.device
+
+
+RECIPES: dict[str, Callable[[ImitationConfig, RecipeSetup], Recipe]] = {
+    "tracking": tracking_recipe,
+    "gait-tracking": gait_tracking_recipe,
+    "thesis": thesis_recipe,
+}
+
+
+def recipe_config(cfg: ImitationConfig) -> ImitationConfig:
+    """`cfg` as its recipe's config class, that class's defaults for the settings it lacks (a
+    plain `ImitationConfig` naming 'gait-tracking', as `biomimic train --task.recipe` makes)."""
+    if cfg.recipe not in RECIPES:
+        raise ConfigError(f"unknown task recipe {cfg.recipe!r}; recipes: {', '.join(RECIPES)}")
+    cls = ImitationConfig.config_class({"recipe": cfg.recipe})
+    if isinstance(cfg, cls):
+        return cfg
+    return cls(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg) if hasattr(cfg, f.name)})
+
+
+def build_recipe(cfg: ImitationConfig, setup: RecipeSetup) -> Recipe:
+    return RECIPES[cfg.recipe](recipe_config(cfg), setup)
+
+
+__all__ = ["RECIPES", "GaitConfig", "RecipeSetup", "build_recipe", "recipe_config"]
