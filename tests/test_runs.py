@@ -81,8 +81,6 @@ def test_random_state_round_trips_through_a_checkpoint(tmp_path):
     assert torch.equal(expected[0], got[0]) and (expected[1] == got[1]).all() and expected[2] == got[2]
 
 
-
-
 def test_a_second_writer_is_refused(tmp_path, tiny_config):
     cfg = tiny_config(tmp_path, total=128)
     run = tmp_path / "r"
@@ -110,8 +108,6 @@ def test_a_full_disk_keeps_the_last_checkpoint_and_no_temp_file(tmp_path, monkey
     assert not list(run.rglob("*.tmp"))
     resume(run, total_steps=256)
     assert metric_steps(run) == [64 * k for k in range(1, 5)]
-
-
 
 
 _CLI = [

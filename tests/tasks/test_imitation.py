@@ -73,7 +73,8 @@ def test_truncates_at_max_episode_steps():
     for _ in range(3):
         result = _step(task, torch.zeros(2, task.act_dim))
     assert result.truncated.all() and not result.terminated.any()
-    assert result.episodes.done.all() and result.episodes.success.all() and result.final_obs[task.agent].shape == (2, task.obs_dim)
+    assert result.episodes.done.all() and result.episodes.success.all()
+    assert result.final_obs[task.agent].shape == (2, task.obs_dim)
 
 
 def test_nan_in_simulation_resets_that_environment(task):

@@ -75,9 +75,8 @@ def test_a_recipe_sums_weighted_terms_and_applies_its_factors():
 def test_terminations_are_any_of_their_terms():
     cfg = ImitationConfig(site_deviation_threshold=0.3, root_deviation_threshold=0.4)
     state = SimpleNamespace(qpos=torch.zeros(4, 1))
-    ctx = SimpleNamespace(
-        state=state, site_deviation=torch.tensor([0.1, 0.31, 0.1, 0.5]), root_deviation=torch.tensor([0.1, 0.1, 0.41, 0.5])
-    )
+    site, root = torch.tensor([0.1, 0.31, 0.1, 0.5]), torch.tensor([0.1, 0.1, 0.41, 0.5])
+    ctx = SimpleNamespace(state=state, site_deviation=site, root_deviation=root)
     recipe = Recipe(observations=(), rewards=(), terminations=tuple(deviation_terminations(cfg)))
     assert recipe.terminated(ctx).tolist() == [False, True, True, True]
     none = Recipe(observations=(), rewards=(), terminations=(DoneTerm("never", lambda c: c.site_deviation < 0),))

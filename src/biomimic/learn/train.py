@@ -66,9 +66,7 @@ class Trainer:
     this run to go on from; without one the run starts at step 0 (and writes its config).
     `task`: a task to train on instead of the one `cfg.task` builds (any `VecTask`)."""
 
-    def __init__(
-        self, cfg: TrainConfig, run_dir: Path, resume_from: dict | None = None, task: VecTask | None = None
-    ):
+    def __init__(self, cfg: TrainConfig, run_dir: Path, resume_from: dict | None = None, task: VecTask | None = None):
         check_train_config(cfg)
         torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)
         self.cfg = cfg

@@ -27,4 +27,3 @@ def widen_inputs(ppo_state: dict, old: ObsLayout, new: ObsLayout) -> dict:
     norm["mean"], norm["var"] = mean, var
     state = {k: v for k, v in ppo_state.items() if k != "optimizer"}
     return {**state, "agent": agent, "normalizer": norm}
-

@@ -30,7 +30,6 @@ class SimState:
     muscle_force: torch.Tensor  # (N, nu)
     actuator_torque: torch.Tensor  # (N, nv) generalized force of the muscles (joint torques, N m)
 
-
     def entity(self, index: EntityLayout) -> EntityState:
         """One entity's part of the state (views where its columns are contiguous)."""
         q, v = self.qpos[:, index.qpos], self.qvel[:, index.qvel]

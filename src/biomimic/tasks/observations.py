@@ -17,6 +17,7 @@ import torch
 
 from biomimic.errors import CheckpointError, ConfigError
 
+
 @dataclass(frozen=True)
 class ObsLayout:
     """The observation's terms in order, each with its column count."""

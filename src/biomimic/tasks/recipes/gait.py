@@ -74,7 +74,9 @@ def check_gait_options(g: GaitOptions) -> None:
             f"gait goal_weight and angle_weight must be >= 0 with a sum <= 1, got {g.goal_weight}, {g.angle_weight}"
         )
     if g.effort_weight < 0 or g.angle_scale <= 0:
-        raise ConfigError(f"gait effort_weight must be >= 0 and angle_scale > 0, got {g.effort_weight}, {g.angle_scale}")
+        raise ConfigError(
+            f"gait effort_weight must be >= 0 and angle_scale > 0, got {g.effort_weight}, {g.angle_scale}"
+        )
     if len(g.angle_joint_weights) != 4 or min(g.angle_joint_weights) < 0:
         raise ConfigError(
             f"gait angle_joint_weights must be 4 factors >= 0 (hip flexion, hip adduction, knee, ankle), "
