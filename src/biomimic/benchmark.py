@@ -31,7 +31,7 @@ class BenchConfig:
     batch_sizes: tuple[int, ...] = (16, 64, 128)
     seconds: float = 12.0
     """Measuring time per figure, split over `rounds` alternating rounds."""
-    rounds: int = 4
+    rounds: int = 8
     nthread: int = 0
     train: bool = True
     """Also measure training throughput (collection + PPO updates)."""
@@ -99,7 +99,9 @@ class _Train:
 
 def measure(body: str, num_envs: int, cfg: BenchConfig, tmp: Path) -> dict:
     """Rates of raw, env and train, measured in alternating rounds so that drift in the
-    machine's speed affects all three alike; each figure is the median over rounds."""
+    machine's speed affects all three alike; each rate is the median over rounds, each ratio
+    the median of the rounds' own ratios (a subject against the raw round just before it), so
+    a slow spell of the machine does not land in one subject's figure only."""
     subjects = {"raw": (_Raw(body, num_envs, cfg.nthread), 1, num_envs)}
     if body in BUNDLED:
         subjects["env"] = (_Env(body, num_envs, cfg.nthread), 1, num_envs)
@@ -113,12 +115,12 @@ def measure(body: str, num_envs: int, cfg: BenchConfig, tmp: Path) -> dict:
         for key, (fn, _, items) in subjects.items():
             rates[key].append(_rate(fn, cfg.seconds / cfg.rounds, items))
     row = {"body": body, "num_envs": num_envs}
-    raw = float(np.median(rates["raw"]))
-    row["raw_steps_per_s"] = raw
+    raw = np.asarray(rates["raw"])
+    row["raw_steps_per_s"] = float(np.median(raw))
     for key in ("env", "train"):
         if key in rates:
             row[f"{key}_steps_per_s"] = float(np.median(rates[key]))
-            row[f"{key}_ratio"] = row[f"{key}_steps_per_s"] / raw
+            row[f"{key}_ratio"] = float(np.median(np.asarray(rates[key]) / raw))
     if "train" in subjects:
         subjects["train"][0].trainer.writer.close()
     return row

@@ -107,3 +107,36 @@ def test_each_agent_trains_its_own_group_and_a_frozen_one_stays(two, tmp_path):
     for agent in ("left", "right"):
         for k, v in resumed.groups[agent].ppo.agent.state_dict().items():
             assert torch.equal(v, after[agent][k])
+
+
+def test_truncated_episodes_are_bootstrapped_from_their_last_observation(tmp_path, tiny_config):
+    """Values come from one pass over the rollout after it; a truncated step's reward gains
+    gamma x the value of the observation the episode ended in (not of the reset one)."""
+    import dataclasses
+
+    from biomimic.learn.train import Trainer
+    from biomimic.tasks.registry import make_task
+
+    cfg = tiny_config(tmp_path)
+    cfg.ppo.normalize_obs = False  # the normalizer moves after the rollout; values are taken before
+    cfg.task = dataclasses.replace(
+        cfg.task, max_episode_steps=3, site_deviation_threshold=10.0, root_deviation_threshold=10.0
+    )
+    trainer = Trainer(cfg, tmp_path / "r")
+    task = make_task(cfg.task)
+    trainer.task = task
+    seen = []
+    step = task.step
+    task.step = lambda actions: seen.append(step(actions)) or seen[-1]
+    obs = task.reset()
+    rollouts, _, _ = trainer._collect(obs, {"episodes": [], "unstable": 0, "metrics": {}})
+    r, ppo, agent = rollouts[task.agent], trainer.groups[task.agent].ppo, task.agent
+    torch.testing.assert_close(r.values, ppo.normalized_value(r.obs))
+    for t, result in enumerate(seen):
+        expected = result.reward[agent].clone()
+        if result.truncated.any():
+            final = ppo.normalize(result.final_obs[agent])
+            assert not torch.equal(final, ppo.normalize(result.obs[agent]))
+            expected += cfg.ppo.gamma * result.truncated * ppo.normalized_value(final)
+        torch.testing.assert_close(r.rewards[t], expected)
+    assert sum(bool(x.truncated.all()) for x in seen) == len(seen) // 3  # every third step

@@ -76,7 +76,7 @@ def _noise_samples(rho: float, steps: int, envs: int = 400, end_at: int = -1) ->
     mean, std = ppo.agent.act_deterministic(obs), ppo.agent.std()
     out = []
     for t in range(steps):
-        _, action, logp, _ = ppo.act(obs)
+        _, action, logp = ppo.act(obs)
         torch.testing.assert_close(logp, ppo.agent.distribution(obs).log_prob(action).sum(-1))
         out.append((action - mean) / std)
         if t == end_at:
@@ -116,7 +116,8 @@ def test_update_improves_a_bandit():
     )
     obs = torch.ones(256, 1)
     for _ in range(30):
-        _, action, logp, value = ppo.act(obs)
+        nobs, action, logp = ppo.act(obs)
+        value = ppo.normalized_value(nobs)
         reward = -(action - 0.5).square().squeeze(-1)
         r = Rollout(
             obs=obs[None],

@@ -92,7 +92,10 @@ class PPO:
         return self.normalizer(obs) if self.cfg.normalize_obs else obs
 
     @torch.inference_mode()
-    def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(normalized observation, action, its log-probability). Values are left to
+        `normalized_value` over the whole rollout at once: one large batch instead of a small
+        one per step (the critic is half the network)."""
         nobs = self.normalize(obs)
         dist = self.agent.distribution(nobs)
         rho = self.cfg.noise_correlation
@@ -101,18 +104,23 @@ class PPO:
             fresh = rho * self.noise + (1 - rho**2) ** 0.5 * fresh
         self.noise = fresh if rho > 0 else None
         action = dist.mean + dist.stddev * fresh
-        return nobs, action, dist.log_prob(action).sum(-1), self.agent.value(nobs)
+        return nobs, action, dist.log_prob(action).sum(-1)
 
     @torch.inference_mode()
     def end_episodes(self, done: torch.Tensor) -> None:
         """Environments whose episode ended start the next one with fresh noise (correlated
         noise would carry the last episode's push into the new start)."""
-        if self.noise is not None and done.any():
-            self.noise[done] = torch.randn_like(self.noise[done])
+        if self.noise is not None:
+            self.noise = torch.where(done.unsqueeze(1), torch.randn_like(self.noise), self.noise)
 
     @torch.inference_mode()
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.agent.value(self.normalize(obs))
+
+    @torch.inference_mode()
+    def normalized_value(self, nobs: torch.Tensor) -> torch.Tensor:
+        """Values of observations already normalized (leading dims kept)."""
+        return self.agent.value(nobs.flatten(0, -2)).reshape(nobs.shape[:-1])
 
     @torch.inference_mode()
     def act_deterministic(self, obs: torch.Tensor) -> torch.Tensor:

@@ -172,39 +172,48 @@ class Trainer:
 
     def _collect(self, obs: dict[str, torch.Tensor], stats: dict):
         """A rollout of `rollout_steps` from `obs`: one `Rollout` per agent, the next observation
-        and each agent's value of it. Statistics stay tensors until the iteration's log."""
+        and each agent's value of it. Values are computed once over the whole rollout, after it;
+        statistics stay tensors until the iteration's log."""
         cfg = self.cfg.ppo
-        keys = ("obs", "actions", "logprobs", "values", "rewards", "dones")
+        keys = ("obs", "actions", "logprobs", "rewards", "dones")
         buf = {agent: {k: [] for k in keys} for agent in self.groups}
         raw_obs = {agent: [] for agent in self.groups}
-        for _ in range(cfg.rollout_steps):
-            actions, acted = {}, {}
-            for agent, group in self.groups.items():
-                acted[agent] = group.ppo.act(obs[agent])
-                actions[agent] = acted[agent][1]
-                raw_obs[agent].append(obs[agent])
-            result = self.task.step(actions)
-            done = result.terminated | result.truncated
-            for agent, group in self.groups.items():
-                nobs, action, logp, value = acted[agent]
-                group.ppo.end_episodes(done)
-                reward = result.reward[agent]
-                if result.final_obs is not None:  # an episode did not fail: bootstrap from the value it had left
-                    reward = reward + cfg.gamma * result.truncated * group.ppo.value(result.final_obs[agent])
-                for k, v in zip(keys, (nobs, action, logp, value, reward, done.float()), strict=True):
-                    buf[agent][k].append(v)
-            obs = result.obs
-            stats["episodes"].append(result.episodes)
-            stats["unstable"] = stats["unstable"] + result.unstable
-            for k, v in result.metrics.items():
-                stats["metrics"][k] = stats["metrics"].get(k, 0.0) + v.nanmean()
-            for k, v in result.terms.items():
-                stats[f"reward_{k}"] = stats.get(f"reward_{k}", 0.0) + v
+        finals = {agent: [] for agent in self.groups}  # (step, truncated, normalized final obs)
+        with torch_threads(1):  # small tensors beside the physics threads (sim/threads.py)
+            for t in range(cfg.rollout_steps):
+                actions, acted = {}, {}
+                for agent, group in self.groups.items():
+                    acted[agent] = group.ppo.act(obs[agent])
+                    actions[agent] = acted[agent][1]
+                    raw_obs[agent].append(obs[agent])
+                result = self.task.step(actions)
+                done = result.terminated | result.truncated
+                # The one read of a step's outcome on the host: whether to observe the truncated
+                # episodes' last states for their bootstrap value (rare: most steps need not).
+                bootstrap = result.final_obs is not None and bool(result.truncated.any())
+                for agent, group in self.groups.items():
+                    nobs, action, logp = acted[agent]
+                    group.ppo.end_episodes(done)
+                    if bootstrap:
+                        finals[agent].append((t, result.truncated, group.ppo.normalize(result.final_obs[agent])))
+                    for k, v in zip(keys, (nobs, action, logp, result.reward[agent], done.float()), strict=True):
+                        buf[agent][k].append(v)
+                obs = result.obs
+                stats["episodes"].append(result.episodes)
+                stats["unstable"] = stats["unstable"] + result.unstable
+                for k, v in result.metrics.items():
+                    stats["metrics"][k] = stats["metrics"].get(k, 0.0) + v.nanmean()
+                for k, v in result.terms.items():
+                    stats[f"reward_{k}"] = stats.get(f"reward_{k}", 0.0) + v
         rollouts, last_values = {}, {}
         for agent, group in self.groups.items():
+            data = {k: torch.stack(v) for k, v in buf[agent].items()}
+            data["values"] = group.ppo.normalized_value(data["obs"])
+            for t, truncated, final in finals[agent]:  # an episode did not fail: bootstrap from the value it had left
+                data["rewards"][t] += cfg.gamma * truncated * group.ppo.normalized_value(final)
             if cfg.normalize_obs and not group.frozen:
                 group.ppo.normalizer.update(torch.cat(raw_obs[agent]))
-            rollouts[agent] = Rollout(**{k: torch.stack(v) for k, v in buf[agent].items()})
+            rollouts[agent] = Rollout(**data)
             last_values[agent] = group.ppo.value(obs[agent])
         return rollouts, obs, last_values
 
@@ -217,8 +226,7 @@ class Trainer:
         stats = {"episodes": [], "unstable": zero, "metrics": {}}
         for group in self.groups.values():
             group.ppo.set_progress(self.global_step / self.cfg.ppo.total_steps)
-        with torch_threads(1):  # small tensors beside the physics threads (sim/threads.py)
-            rollouts, obs, last_values = self._collect(obs, stats)
+        rollouts, obs, last_values = self._collect(obs, stats)
         crash_point("collected")
         t1 = time.perf_counter()
         losses = {}

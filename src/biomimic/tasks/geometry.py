@@ -8,18 +8,22 @@ import torch
 def quat_to_mat(q: torch.Tensor) -> torch.Tensor:
     """(..., 4) unit quaternions -> (..., 3, 3) rotation matrices."""
     q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    # The ten products the matrix is made of, once each (this runs twice every step).
     w, x, y, z = q.unbind(-1)
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
     return torch.stack(
         [
-            1 - 2 * (y * y + z * z),
-            2 * (x * y - w * z),
-            2 * (x * z + w * y),
-            2 * (x * y + w * z),
-            1 - 2 * (x * x + z * z),
-            2 * (y * z - w * x),
-            2 * (x * z - w * y),
-            2 * (y * z + w * x),
-            1 - 2 * (x * x + y * y),
+            1 - 2 * (yy + zz),
+            2 * (xy - wz),
+            2 * (xz + wy),
+            2 * (xy + wz),
+            1 - 2 * (xx + zz),
+            2 * (yz - wx),
+            2 * (xz - wy),
+            2 * (yz + wx),
+            1 - 2 * (xx + yy),
         ],
         dim=-1,
     ).reshape(q.shape[:-1] + (3, 3))
@@ -27,11 +31,10 @@ def quat_to_mat(q: torch.Tensor) -> torch.Tensor:
 
 def heading_rotation(root_mat: torch.Tensor, forward_axis: torch.Tensor) -> torch.Tensor:
     """(N, 3, 3) world-to-heading rotations: yaw only, so that the body's forward maps to +x."""
-    fwd = root_mat @ forward_axis
-    yaw = torch.atan2(fwd[..., 1], fwd[..., 0])
-    c, s = torch.cos(yaw), torch.sin(yaw)
+    fwd = (root_mat @ forward_axis)[..., :2]
+    c, s = (fwd / fwd.norm(dim=-1, keepdim=True).clamp_min(1e-9)).unbind(-1)  # cos, sin of the yaw
     zero, one = torch.zeros_like(c), torch.ones_like(c)
-    return torch.stack([c, s, zero, -s, c, zero, zero, zero, one], dim=-1).reshape(yaw.shape + (3, 3))
+    return torch.stack([c, s, zero, -s, c, zero, zero, zero, one], dim=-1).reshape(c.shape + (3, 3))
 
 
 def to_frame(rot: torch.Tensor, vec: torch.Tensor) -> torch.Tensor:

@@ -26,7 +26,7 @@ from biomimic.motion.library import load_motions
 from biomimic.sim import Simulator
 from biomimic.sim.base import EntityState, GroundVariants
 from biomimic.tasks.config import ImitationConfig, terrain_floor
-from biomimic.tasks.interface import Episodes, StepResult
+from biomimic.tasks.interface import Episodes, LazyObs, StepResult
 from biomimic.tasks.observations import ObsLayout, concat
 from biomimic.tasks.recipes import RecipeSetup, build_recipe
 from biomimic.tasks.reference import ReferenceFrame, ReferenceTrajectory
@@ -151,7 +151,9 @@ class ImitationTask:
             clip, start = torch.zeros_like(starts), starts
         clip = torch.where(mask, clip, self.clip)
         start = torch.where(mask, start, self.start)
-        frame = self.ref.at(start, clip, ("qpos", "qvel"))
+        # The start frame, and the one before it for the first step's site velocity: one lookup.
+        both = self.ref.at(torch.stack([start, start - 1], dim=1), clip.unsqueeze(1), ("qpos", "rel_site_pos", "qvel"))
+        frame = dataclasses.replace(both, qpos=both.qpos[:, 0], qvel=both.qvel[:, 0])
         if self.num_variants > 1:
             if full:
                 variants = torch.arange(self.num_envs, device=self.device) % self.num_variants
@@ -167,8 +169,7 @@ class ImitationTask:
         self.prev_action = torch.where(rows, 0.0, self.prev_action)
         self.episode_return = torch.where(mask, 0.0, self.episode_return)
         self.anchor = torch.where(rows, 0.0, self.anchor)
-        before = self.ref.at(start - 1, clip, ("rel_site_pos",)).rel_site_pos
-        self.prev_rel = torch.where(rows.unsqueeze(2), before, self.prev_rel)
+        self.prev_rel = torch.where(rows.unsqueeze(2), both.rel_site_pos[:, 1], self.prev_rel)
         if self.free_root:
             self.prev_root_vel = torch.where(rows, frame.root_lin_vel, self.prev_root_vel)
 
@@ -197,13 +198,15 @@ class ImitationTask:
             body=self.index,
             frame_index=self.start + self.t,
             clip=self.clip,
-            clip_length=self.ref.lengths[self.clip],
+            clip_lengths=self.ref.lengths,
             future_steps=self.future,
             prev_action=self.prev_action,
             prev_rel_sites=self.prev_rel,
             prev_root_vel=self.prev_root_vel,
             dt=self.dt,
-            lookup=lambda frame, clip, fields: self._anchored(self.ref.at(frame, clip, fields)),
+            lookup=lambda frame, clip, fields, anchor=self.anchor: self._anchored(
+                self.ref.at(frame, clip, fields), anchor
+            ),
             scored=scored,
         )
 
@@ -216,14 +219,14 @@ class ImitationTask:
         parts = self.recipe.observe(ctx)
         if self.obs_layout is None:
             self.obs_layout = ObsLayout.of(parts)
-        return torch.nan_to_num(concat(parts), nan=0.0, posinf=0.0, neginf=0.0)
+        return torch.nan_to_num_(concat(parts), nan=0.0, posinf=0.0, neginf=0.0)
 
     # --- the reference's place (follow_radius) ---------------------------------------------
-    def _anchored(self, ref: ReferenceFrame) -> ReferenceFrame:
+    def _anchored(self, ref: ReferenceFrame, anchor: torch.Tensor) -> ReferenceFrame:
         """The reference shifted by each environment's anchor (leading dims (N, ...))."""
         if not self.cfg.follow_radius or not self.free_root:
             return ref
-        shift = self.anchor.view(self.num_envs, *([1] * (ref.root_site_pos.dim() - 2)), 3)
+        shift = anchor.view(self.num_envs, *([1] * (ref.root_site_pos.dim() - 2)), 3)
         qpos = ref.qpos.clone()
         qpos[..., ref.root_q : ref.root_q + 3] += shift
         moved = {"qpos": qpos, "root_site_pos": ref.root_site_pos + shift}
@@ -238,8 +241,9 @@ class ImitationTask:
         if radius and self.free_root:
             gap = s.site_pos[:, 0, :2] - (ref.root_site_pos[:, :2] + self.anchor[:, :2])
             dist = gap.norm(dim=1, keepdim=True)
-            self.anchor[:, :2] += gap * (dist - radius).clamp_min(0.0) / dist.clamp_min(1e-9)
-        return self._anchored(ref)
+            pull = gap * (dist - radius).clamp_min(0.0) / dist.clamp_min(1e-9)
+            self.anchor = self.anchor + torch.nn.functional.pad(pull, (0, 1))  # a new tensor: contexts keep theirs
+        return self._anchored(ref, self.anchor)
 
     # --- step -----------------------------------------------------------------------------
     def step(self, actions: dict[str, torch.Tensor]) -> StepResult:
@@ -259,7 +263,6 @@ class ImitationTask:
         truncated = ~terminated & ((self.t >= self.cfg.max_episode_steps) | clip_ends)
         self.episode_return = self.episode_return + reward
         done = terminated | truncated
-        final_obs = self._observe(ctx)
         metrics = {
             "joint_error_deg": torch.rad2deg(ctx.errors["qpos"].sqrt()),
             "joint_velocity_error_deg_s": torch.rad2deg(ctx.errors["qvel"].sqrt()),
@@ -267,19 +270,19 @@ class ImitationTask:
             "root_error_cm": 100 * ctx.root_deviation,
             "muscle_activation": s.act.mean(dim=1) if s.act.shape[1] else ctrl.mean(dim=1),
         }
-        episodes = Episodes(done, self.episode_return.clone(), self.t.clone(), truncated)
-        self.sampler.update(self._start_segment(self.clip, self.start), terminated, done)
+        episodes = Episodes(done, self.episode_return, self.t, truncated)  # never written in place
+        if self.sampler.choices > 1:  # one clip in one segment: nothing to choose between
+            self.sampler.update(self._start_segment(self.clip, self.start), terminated, done)
         self.prev_rel = ctx.frame.rel_sites
         if self.free_root:
             self.prev_root_vel = s.root_lin_vel
         self._reset_where(done)
-        obs = torch.where(done.unsqueeze(1), self._observe(self._context()), final_obs)
         return StepResult(
-            obs={self.agent: obs},
+            obs={self.agent: self._observe(self._context())},
             reward={self.agent: reward},
             terminated=terminated,
             truncated=truncated,
-            final_obs={self.agent: final_obs},
+            final_obs=LazyObs({self.agent: lambda: self._observe(ctx)}),
             episodes=episodes,
             terms={k: v.mean() for k, v in terms.items()},
             metrics=metrics,

@@ -78,6 +78,8 @@ class ReferenceTrajectory:
         self._shapes = {k: rows[0][k].shape[1:] for k in FIELDS}
         self._table = torch.cat([torch.cat([r[k].reshape(r[k].shape[0], -1) for k in FIELDS], dim=1) for r in rows])
         self._any_cyclic = bool(self.cyclic_clips.any())
+        self._widths = np.cumsum([self._shapes[f].numel() for f in FIELDS]).tolist()  # columns up to each field
+        self._length0, self._cyclic0 = int(lengths[0]), bool(cyclic[0])
 
     def mean_root_height(self) -> float:
         """Mean root height over every frame of every clip: the standing height that fall
@@ -122,25 +124,33 @@ class ReferenceTrajectory:
     ) -> ReferenceFrame:
         """Reference values at `frame` of `clip` (broadcast to `frame`'s shape; default clip 0).
         Only `fields` are read (one gather of the leading columns that hold them); this runs
-        several times every step."""
-        clip = torch.zeros_like(frame) if clip is None else clip.expand_as(frame)
-        length = self.lengths[clip]
-        cyclic = self.cyclic_clips[clip]
-        local = torch.where(cyclic, torch.remainder(frame, length), torch.minimum(frame.clamp_min(0), length - 1))
+        several times every step, so a one-clip reference skips the per-clip lookups."""
+        if self.num_clips == 1:
+            length, cyclic, first = self._length0, self._cyclic0, 0
+            local = torch.remainder(frame, length) if cyclic else frame.clamp(0, length - 1)
+            laps = torch.div(frame, length, rounding_mode="floor") if cyclic else None
+            offsets = self.loop_offsets[0]
+        else:
+            clip = torch.zeros_like(frame) if clip is None else clip.expand_as(frame)
+            length = self.lengths[clip]
+            cyclic = self.cyclic_clips[clip]
+            local = torch.where(cyclic, torch.remainder(frame, length), torch.minimum(frame.clamp_min(0), length - 1))
+            laps = None
+            if self._any_cyclic:
+                laps = torch.where(cyclic, torch.div(frame, length, rounding_mode="floor"), torch.zeros_like(frame))
+            first, offsets = self.first[clip], self.loop_offsets[clip]
         last = max(FIELDS.index(f) for f in fields)
-        width = sum(self._shapes[f].numel() for f in FIELDS[: last + 1])
-        rows = self._table[:, :width][self.first[clip] + local]
+        rows = self._table[:, : self._widths[last]][first + local]
         out, col = {}, 0
         for name in FIELDS[: last + 1]:
             shape = self._shapes[name]
             if name in fields or name == "qpos":
                 out[name] = rows[..., col : col + shape.numel()].reshape(frame.shape + shape)
             col += shape.numel()
-        if self.free_root and self._any_cyclic:
-            laps = torch.where(cyclic, torch.div(frame, length, rounding_mode="floor"), torch.zeros_like(frame))
-            shift = laps.unsqueeze(-1) * self.loop_offsets[clip]
-            q, r = out["qpos"], self.root_q
-            out["qpos"] = torch.cat([q[..., :r], q[..., r : r + 3] + shift, q[..., r + 3 :]], dim=-1)
+        if self.free_root and laps is not None:
+            shift = laps.unsqueeze(-1) * offsets
+            r = self.root_q
+            out["qpos"] = out["qpos"] + torch.nn.functional.pad(shift, (r, out["qpos"].shape[-1] - r - 3))
             for name, moved in (("site_pos", shift.unsqueeze(-2)), ("root_site_pos", shift)):
                 if name in out:
                     out[name] = out[name] + moved

@@ -38,6 +38,10 @@ class ClipSampler:
         # Unknown clips count as hard: every clip is tried early on.
         self.failure_rate = torch.ones(num_clips, device=self.device)
 
+    @property
+    def choices(self) -> int:
+        return len(self.failure_rate)
+
     def weights(self) -> torch.Tensor:
         if self.mode == "uniform":
             return torch.ones_like(self.failure_rate)

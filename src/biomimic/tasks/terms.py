@@ -12,9 +12,9 @@ for a body; an observation term also names how its columns mirror left to right
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from functools import cached_property
 from typing import NamedTuple
 
 import torch
@@ -49,6 +49,20 @@ def root_frame(root_quat: torch.Tensor | None, site_pos: torch.Tensor, forward_a
     return Frame(root, root_mat, heading, to_frame(heading, site_pos - root.unsqueeze(1)))
 
 
+class lazy:  # noqa: N801 (a decorator, named like `property`)
+    """`functools.cached_property` without its lock (Python 3.11's takes an RLock on every first
+    read, which costs time in the step and stops `torch.compile` from tracing through)."""
+
+    def __init__(self, fn):
+        self.fn, self.name, self.__doc__ = fn, fn.__name__, fn.__doc__
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        value = obj.__dict__[self.name] = self.fn(obj)  # the instance's own entry shadows this descriptor
+        return value
+
+
 @dataclass(frozen=True)
 class BodyIndex:
     """The agent's body, as the terms address it (tensors on the task's device)."""
@@ -69,7 +83,7 @@ class StepContext:
     body: BodyIndex
     frame_index: torch.Tensor  # (N,) the reference frame this step is scored on
     clip: torch.Tensor  # (N,) the clip each environment tracks
-    clip_length: torch.Tensor  # (N,) its length in control steps
+    clip_lengths: torch.Tensor  # (clips,) each clip's length in control steps
     future_steps: torch.Tensor  # (K,) frames ahead the policy sees
     prev_action: torch.Tensor  # (N, act) the action of the step before
     prev_rel_sites: torch.Tensor  # (N, S, 3) `frame.rel_sites` a step before
@@ -79,31 +93,32 @@ class StepContext:
     """Reference values at (frame, clip), where the reference now is (`follow_radius`)."""
     scored: ReferenceFrame | None = None  # the step's reference when the step already read it
 
-    @cached_property
+    @lazy
     def ref(self) -> ReferenceFrame:
         """The reference at this step (STEP_FIELDS)."""
         if self.scored is not None:
             return self.scored
         return self.lookup(self.frame_index, self.clip, STEP_FIELDS)
 
-    @cached_property
+    @lazy
     def future(self) -> ReferenceFrame:
         """(N, K) the reference frames ahead (FUTURE_FIELDS)."""
         frames = self.frame_index.unsqueeze(1) + self.future_steps.unsqueeze(0)
         return self.lookup(frames, self.clip.unsqueeze(1), FUTURE_FIELDS)
 
-    @cached_property
+    @lazy
     def phase(self) -> torch.Tensor:
         """(N,) where in its clip's cycle the reference is, in radians."""
-        local = torch.remainder(self.frame_index, self.clip_length).float()
-        return 2 * torch.pi * local / self.clip_length.float()
+        length = self.clip_lengths[self.clip]
+        local = torch.remainder(self.frame_index, length).float()
+        return 2 * torch.pi * local / length.float()
 
-    @cached_property
+    @lazy
     def rel_site_vel(self) -> torch.Tensor:
         """(N, S, 3) velocity of the sites relative to the root (heading frame), by difference."""
         return (self.frame.rel_sites - self.prev_rel_sites) / self.dt
 
-    @cached_property
+    @lazy
     def errors(self) -> dict[str, torch.Tensor]:
         """(N,) squared tracking errors, means over joints or sites (so scales transfer between
         bodies): the tracking reward's inputs and the logged tracking figures."""
@@ -120,12 +135,12 @@ class StepContext:
             "site_vel": mean_sq_norm(self.rel_site_vel, ref.rel_site_vel),
         }
 
-    @cached_property
+    @lazy
     def site_deviation(self) -> torch.Tensor:
         """(N,) mean distance of the sites from the reference's, relative to the root (m)."""
         return (self.frame.rel_sites - self.ref.rel_site_pos).norm(dim=-1).mean(1)
 
-    @cached_property
+    @lazy
     def root_deviation(self) -> torch.Tensor:
         """(N,) distance of the root's site from the reference's (m); 0 for a fixed body."""
         if not self.body.free_root:
@@ -216,10 +231,10 @@ class Recipe:
         return total, values
 
     def terminated(self, ctx: StepContext) -> torch.Tensor:
-        done = torch.zeros(ctx.state.qpos.shape[0], dtype=torch.bool, device=ctx.state.qpos.device)
-        for term in self.terminations:
-            done = done | term(ctx)
-        return done
+        ends = [term(ctx) for term in self.terminations]
+        if not ends:
+            return torch.zeros(ctx.state.qpos.shape[0], dtype=torch.bool, device=ctx.state.qpos.device)
+        return functools.reduce(torch.logical_or, ends)
 
     @property
     def mirror_kinds(self) -> dict[str, str | None]:
