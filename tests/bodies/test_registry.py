@@ -9,6 +9,7 @@ EXPECTED = {  # name: (DoF, muscles, mimic sites)
     "myolegs": (20, 80, 9),
     "myofullbody": (77, 416, 17),
     "bimanual": (54, 126, 6),
+    "humanoid": (75, 0, 24),  # PD: 69 position actuators, no muscles
 }
 
 
@@ -17,12 +18,13 @@ def test_body_counts(name):
     body = load_body(name)
     dof, muscles, sites = EXPECTED[name]
     assert body.dof == dof
-    assert len(body.muscles) == muscles == body.model.nu
+    assert len(body.muscles) == muscles
+    assert body.model.nu == (muscles or 69)
     assert len(body.mimic_site_ids) == sites
     assert body.model.geom("floor").type == mujoco.mjtGeom.mjGEOM_PLANE
 
 
-def test_registry_lists_the_four_bodies():
+def test_registry_lists_the_five_bodies():
     assert set(BODIES) == set(EXPECTED)
 
 

@@ -159,7 +159,7 @@ class Body:
         self.joints = independent_joints(m)
         self.dof = degrees_of_freedom(m)
         self.mass = float(m.body_subtreemass[0])
-        self.control_substeps = max(1, round(0.01 / m.opt.timestep))
+        self.control_substeps = self.info.control_substeps(m.opt.timestep)
         self.entity = EntityIndex.of(m, self.name, "", self.info).in_simulator(0, 0)  # the scene's one entity
 
     @property
@@ -207,6 +207,7 @@ class Scene:
 
     model: mujoco.MjModel
     entities: dict[str, EntityIndex]
+    control_hz: float = 100.0
 
     @property
     def site_ids(self) -> np.ndarray:
@@ -218,7 +219,7 @@ class Scene:
 
     @property
     def control_substeps(self) -> int:
-        return max(1, round(0.01 / self.model.opt.timestep))
+        return max(1, round(1.0 / (self.control_hz * self.model.opt.timestep)))
 
 
 _OPTIONS = ("timestep", "integrator", "iterations", "ls_iterations", "solver", "cone", "jacobian", "tolerance")
@@ -234,6 +235,7 @@ def build_scene(
         raise ConfigError("a scene needs at least one entity")
     spec = mujoco.MjSpec()
     infos = {name: body_info(body) for name, body in entities.items()}
+    first = next(iter(infos.values()))
     for k, (name, info) in enumerate(infos.items()):
         if "/" in name or not name:
             raise ConfigError(f"entity names are plain words (they become the prefix '<name>/'), got {name!r}")
@@ -242,9 +244,12 @@ def build_scene(
         if k == 0:
             for option in _OPTIONS:
                 setattr(spec.option, option, getattr(child.option, option))
-        elif child.option.timestep != spec.option.timestep:
+        elif child.option.timestep != spec.option.timestep or info.control_hz != first.control_hz:
             step, scene_step = child.option.timestep, spec.option.timestep
-            raise ConfigError(f"entity {name!r} steps at {step} s, the scene at {scene_step} s")
+            raise ConfigError(
+                f"entity {name!r} steps at {step} s and {info.control_hz:g} Hz, the scene at {scene_step} s and "
+                f"{first.control_hz:g} Hz"
+            )
         frame = spec.worldbody.add_frame(pos=list((positions or {}).get(name, (0.0, 0.0, 0.0))))
         spec.attach(child, prefix=f"{name}/", frame=frame)
     _add_environment(spec, floor or Floor())
@@ -254,7 +259,7 @@ def build_scene(
         index = EntityIndex.of(model, name, f"{name}/", info).in_simulator(site, foot)
         site, foot = site + len(index.site_ids), foot + len(index.foot_sensor_adr)
         indices[name] = index
-    return Scene(model, indices)
+    return Scene(model, indices, first.control_hz)
 
 
 def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:

@@ -131,6 +131,16 @@ class GroundVariants:
         return counts.pop()
 
 
+@dataclass(frozen=True)
+class ActuatorScales:
+    """Per-environment factors on each actuator, as data (an impaired person is a scaling, not
+    another model): `gain` multiplies a position actuator's stiffness and damping (a muscle's
+    force), `force` its torque cap. Each (N, nu); ones leave the model's own."""
+
+    gain: np.ndarray
+    force: np.ndarray
+
+
 class Simulator(Protocol):
     num_envs: int
     device: torch.device
@@ -146,6 +156,9 @@ class Simulator(Protocol):
     def set_ground_variants(self, variants: GroundVariants) -> None:
         """The grounds environments can run on instead of the scene's own (terrain heights,
         friction); every environment starts on variant 0."""
+
+    def set_actuator_scales(self, scales: ActuatorScales) -> None:
+        """Scale each environment's actuators from its next step on (see `ActuatorScales`)."""
 
     def assign_variants(self, env_mask: torch.Tensor, variant_ids: torch.Tensor) -> None:
         """Run the environments of `env_mask` on their entries of `variant_ids` (N,) from their

@@ -14,7 +14,7 @@ import mujoco.batch
 import numpy as np
 import torch
 
-from biomimic.sim.base import GroundVariants, SimState
+from biomimic.sim.base import ActuatorScales, GroundVariants, SimState
 
 
 class MujocoCPUSimulator:
@@ -68,6 +68,7 @@ class MujocoCPUSimulator:
         }
         self.batch.reset()
         self._variants = np.empty(0, dtype=object)  # ground variants (set_ground_variants), if any
+        self._scaled = False  # actuator scales set (set_actuator_scales)
         self._state: SimState | None = None
         self._stale: np.ndarray | None = None  # rows of _state that a reset made out of date
 
@@ -95,6 +96,8 @@ class MujocoCPUSimulator:
     def set_ground_variants(self, variants: GroundVariants) -> None:
         """A copy of the model per variant: copying is cheaper than compiling again, and a copy
         keeps MjData's layout, so one batch can run environments on different grounds."""
+        if self._scaled:
+            raise ValueError("ground variants with actuator scales are not supported yet (one model copy per pair)")
         models = [self._ground_model(variants, k) for k in range(variants.count)]
         self._variants = np.empty(len(models), dtype=object)
         self._variants[:] = list(models)
@@ -113,6 +116,34 @@ class MujocoCPUSimulator:
         if variants.friction is not None:
             out.geom_friction[:, 0] = float(variants.friction[k])
         return out
+
+    def set_actuator_scales(self, scales: ActuatorScales) -> None:
+        """A model copy per environment with its actuators scaled (environments with equal
+        factors share one). Per-environment ground variants and actuator scales do not combine
+        yet: each would need its own copy per pair."""
+        if len(self._variants):
+            raise ValueError("actuator scales with ground variants are not supported yet (one model copy per pair)")
+        gain, force = np.asarray(scales.gain, dtype=np.float64), np.asarray(scales.force, dtype=np.float64)
+        shape = (self.num_envs, self.model.nu)
+        if gain.shape != shape or force.shape != shape or not (gain > 0).all() or not (force > 0).all():
+            raise ValueError(
+                f"actuator scales must be positive arrays of shape {shape}, got {gain.shape}, {force.shape}"
+            )
+        models: dict[bytes, mujoco.MjModel] = {}
+        env_models = []
+        for g, f in zip(gain, force, strict=True):
+            key = g.tobytes() + f.tobytes()
+            if key not in models:
+                m = copy.copy(self.model)
+                m.actuator_gainprm[:, 0] *= g
+                m.actuator_biasprm[:, 1:3] *= g[:, None]  # a position actuator's -kp, -kv
+                m.actuator_forcerange *= f[:, None]
+                models[key] = m
+            env_models.append(models[key])
+        self._env_models = np.empty(self.num_envs, dtype=object)
+        self._env_models[:] = env_models
+        self._scaled = True
+        self.batch.set_models(env_models)
 
     def assign_variants(self, env_mask: torch.Tensor, variant_ids: torch.Tensor) -> None:
         if not len(self._variants):

@@ -9,7 +9,8 @@ Environments that end are reset inside `step` (reference state initialization at
 phase), through masks: the step's tensors keep their shapes and nothing is read back to the
 host. `result.final_obs` holds the observations before those resets, for bootstrapping the
 value of truncated episodes.
-Actions are muscle excitations: `ctrl = clip(0.5 + 0.5 a, 0, 1)`.
+Actions map onto a control range: `ctrl = low + (high - low) clip(0.5 + 0.5 a, 0, 1)`, muscle
+excitations in [0, 1], joint-angle targets within the joint's range for a PD actuator.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 import torch
 
 from biomimic.bodies import Body
+from biomimic.bodies.registry import action_ranges
 from biomimic.bodies.scene import RoughTerrain, terrain_heights
 from biomimic.errors import ConfigError
 from biomimic.motion.library import load_motions
@@ -82,6 +84,9 @@ class ImitationTask:
         self.future = torch.as_tensor(cfg.future_steps, device=self.device)
         self.lookahead = int(self.future.max())
         self.act_dim = self.entity.num_actuators
+        ctrl_range = torch.as_tensor(action_ranges(body.model, self.entity.actuators), dtype=torch.float32)
+        self.ctrl_low = ctrl_range[:, 0].to(self.device)
+        self.ctrl_span = (ctrl_range[:, 1] - ctrl_range[:, 0]).to(self.device)
         self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed)
         self.segments = cfg.start_segments
         self.sampler = ClipSampler(
@@ -247,7 +252,7 @@ class ImitationTask:
 
     # --- step -----------------------------------------------------------------------------
     def step(self, actions: dict[str, torch.Tensor]) -> StepResult:
-        ctrl = (0.5 + 0.5 * actions[self.agent]).clamp(0.0, 1.0)
+        ctrl = self.ctrl_low + self.ctrl_span * (0.5 + 0.5 * actions[self.agent]).clamp(0.0, 1.0)
         unstable = self.sim.step(ctrl)
         self.t = self.t + 1
         s = self.sim.state().entity(self.entity)
