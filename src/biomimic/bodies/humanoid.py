@@ -232,85 +232,185 @@ def _body_parts(size: HumanoidSize) -> dict[str, dict]:
     trunk_w = 0.5 * HIP_BREADTH * h
     # Trunk: de Leva's trunk centres of mass lie below each segment's upper endpoint.
     lt, mt, ut, hd = (seg[k] for k in ("lower_trunk", "middle_trunk", "upper_trunk", "head"))
-    add("pelvis", [0, 0, z_hip], lt["mass"], [0, 0, z_omph - lt["com"] * fit],
+    add(
+        "pelvis",
+        [0, 0, z_hip],
+        lt["mass"],
+        [0, 0, z_omph - lt["com"] * fit],
         inertia(lt["mass"], lt["r_transverse"], lt["r_sagittal"], lt["r_longitudinal"]),
-        capsule([0, -0.6 * trunk_w, z_hip + 0.03 * scale], [0, 0.6 * trunk_w, z_hip + 0.03 * scale], lt["mass"]))  # fmt: skip
+        capsule([0, -0.6 * trunk_w, z_hip + 0.03 * scale], [0, 0.6 * trunk_w, z_hip + 0.03 * scale], lt["mass"]),
+    )
     z_mid = 0.5 * (z_omph + z_xyph)
     for name, lo, hi in (("spine1", z_omph, z_mid), ("spine2", z_mid, z_xyph)):
         m = SPLITS["middle_trunk"][name] * mt["mass"]
         half = 0.5 * (hi - lo)
-        add(name, [0, 0, lo], m, [0, 0, lo + half],
+        add(
+            name,
+            [0, 0, lo],
+            m,
+            [0, 0, lo + half],
             inertia(m, mt["r_transverse"], mt["r_sagittal"], mt["r_longitudinal"]),  # each half as the whole
-            capsule([0, -0.55 * trunk_w, lo + half], [0, 0.55 * trunk_w, lo + half], m))  # fmt: skip
+            capsule([0, -0.55 * trunk_w, lo + half], [0, 0.55 * trunk_w, lo + half], m),
+        )
     m = SPLITS["upper_trunk"]["spine3"] * ut["mass"]
-    add("spine3", [0, 0, z_xyph], m, [0, 0, z_cerv - ut["com"] * fit],
+    add(
+        "spine3",
+        [0, 0, z_xyph],
+        m,
+        [0, 0, z_cerv - ut["com"] * fit],
         inertia(m, ut["r_transverse"], ut["r_sagittal"], ut["r_longitudinal"]),
-        capsule([0, -0.6 * trunk_w, z_xyph + 0.55 * (z_cerv - z_xyph)],
-                [0, 0.6 * trunk_w, z_xyph + 0.55 * (z_cerv - z_xyph)], m))  # fmt: skip
+        capsule(
+            [0, -0.6 * trunk_w, z_xyph + 0.55 * (z_cerv - z_xyph)],
+            [0, 0.6 * trunk_w, z_xyph + 0.55 * (z_cerv - z_xyph)],
+            m,
+        ),
+    )
     z_head = z_cerv + NECK_SHARE * (z_vert - z_cerv)
     m = SPLITS["head"]["neck"] * hd["mass"]
-    add("neck", [0, 0, z_cerv], m, [0, 0, 0.5 * (z_cerv + z_head)],
+    add(
+        "neck",
+        [0, 0, z_cerv],
+        m,
+        [0, 0, 0.5 * (z_cerv + z_head)],
         inertia(m, 0.3 * (z_head - z_cerv), 0.3 * (z_head - z_cerv), 0.3 * (z_head - z_cerv)),
-        capsule([0, 0, z_cerv + 0.02 * scale], [0, 0, z_head], m, fill=0.5))  # fmt: skip
+        capsule([0, 0, z_cerv + 0.02 * scale], [0, 0, z_head], m, fill=0.5),
+    )
     m = SPLITS["head"]["head"] * hd["mass"]
     head_r = 0.5 * (z_vert - z_head) * 0.95
-    add("head", [0, 0, z_head], m, [0, 0, z_vert - hd["com"] * fit],
+    add(
+        "head",
+        [0, 0, z_head],
+        m,
+        [0, 0, z_vert - hd["com"] * fit],
         inertia(m, hd["r_transverse"], hd["r_sagittal"], hd["r_longitudinal"]),
-        ("sphere", np.array([0.01 * scale, 0, z_vert - head_r]), None, head_r))  # fmt: skip
+        ("sphere", np.array([0.01 * scale, 0, z_vert - head_r]), None, head_r),
+    )
     for side, sign in (("l", 1.0), ("r", -1.0)):
         # Legs.
         th, sh, ft = seg["thigh"], seg["shank"], seg["foot"]
-        add(f"{side}_hip", [0, sign * hip_y, z_hip], th["mass"], [0, sign * hip_y, z_hip - th["com"] * fit],
+        add(
+            f"{side}_hip",
+            [0, sign * hip_y, z_hip],
+            th["mass"],
+            [0, sign * hip_y, z_hip - th["com"] * fit],
             inertia(th["mass"], th["r_transverse"], th["r_sagittal"], th["r_longitudinal"]),
-            capsule([0, sign * hip_y, z_hip - 0.05 * scale], [0, sign * hip_y, z_knee + 0.03 * scale], th["mass"]))  # fmt: skip
-        add(f"{side}_knee", [0, sign * hip_y, z_knee], sh["mass"], [0, sign * hip_y, z_knee - sh["com"] * fit],
+            capsule([0, sign * hip_y, z_hip - 0.05 * scale], [0, sign * hip_y, z_knee + 0.03 * scale], th["mass"]),
+        )
+        add(
+            f"{side}_knee",
+            [0, sign * hip_y, z_knee],
+            sh["mass"],
+            [0, sign * hip_y, z_knee - sh["com"] * fit],
             inertia(sh["mass"], sh["r_transverse"], sh["r_sagittal"], sh["r_longitudinal"]),
-            capsule([0, sign * hip_y, z_knee - 0.03 * scale], [0, sign * hip_y, z_ankle + 0.03 * scale], sh["mass"]))  # fmt: skip
+            capsule([0, sign * hip_y, z_knee - 0.03 * scale], [0, sign * hip_y, z_ankle + 0.03 * scale], sh["mass"]),
+        )
         width = FOOT_WIDTH * h
         rear = SPLITS["foot"]["ankle"] * ft["mass"]
         rear_len = (MTP - HEEL) * foot
-        add(f"{side}_ankle", [0, sign * hip_y, z_ankle], rear,
+        add(
+            f"{side}_ankle",
+            [0, sign * hip_y, z_ankle],
+            rear,
             [HEEL * foot + ft["com"] * foot * (MTP - HEEL) / (TOE_TIP - HEEL), sign * hip_y, 0.5 * z_ankle],
-            inertia(rear, ft["r_longitudinal"] * rear_len / foot, ft["r_sagittal"] * rear_len / foot,
-                    ft["r_transverse"] * rear_len / foot),
-            ("box", np.array([(HEEL + MTP) / 2 * foot, sign * hip_y, 0.5 * z_ankle]),
-             np.array([rear_len / 2, width / 2, 0.5 * z_ankle]), None))  # fmt: skip
+            inertia(
+                rear,
+                ft["r_longitudinal"] * rear_len / foot,
+                ft["r_sagittal"] * rear_len / foot,
+                ft["r_transverse"] * rear_len / foot,
+            ),
+            (
+                "box",
+                np.array([(HEEL + MTP) / 2 * foot, sign * hip_y, 0.5 * z_ankle]),
+                np.array([rear_len / 2, width / 2, 0.5 * z_ankle]),
+                None,
+            ),
+        )
         toe = SPLITS["foot"]["toe"] * ft["mass"]
         toe_len = (TOE_TIP - MTP) * foot
         toe_h = 0.3 * z_ankle
-        add(f"{side}_toe", [MTP * foot, sign * hip_y, toe_h], toe, [(MTP + TOE_TIP) / 2 * foot, sign * hip_y, toe_h],
+        add(
+            f"{side}_toe",
+            [MTP * foot, sign * hip_y, toe_h],
+            toe,
+            [(MTP + TOE_TIP) / 2 * foot, sign * hip_y, toe_h],
             inertia(toe, 0.3 * toe_len, 0.3 * toe_len, 0.3 * toe_len),
-            ("box", np.array([(MTP + TOE_TIP) / 2 * foot, sign * hip_y, toe_h]),
-             np.array([toe_len / 2, width / 2, toe_h]), None))  # fmt: skip
+            (
+                "box",
+                np.array([(MTP + TOE_TIP) / 2 * foot, sign * hip_y, toe_h]),
+                np.array([toe_len / 2, width / 2, toe_h]),
+                None,
+            ),
+        )
         # Arms, along +-y in the T-pose.
         ua, fa, hn = seg["upper_arm"], seg["forearm"], seg["hand"]
         y_collar, y_elbow = 0.03 * scale, shoulder_y + upper_arm
         y_wrist, y_met = y_elbow + forearm, y_elbow + forearm + palm
         m = SPLITS["upper_trunk"]["collar"] * ut["mass"]
-        add(f"{side}_collar", [0, sign * y_collar, z_shoulder - 0.01 * scale], m,
+        add(
+            f"{side}_collar",
+            [0, sign * y_collar, z_shoulder - 0.01 * scale],
+            m,
             [0, sign * 0.5 * (y_collar + shoulder_y), z_shoulder],
             inertia(m, 0.2 * shoulder_y, 0.1 * shoulder_y, 0.2 * shoulder_y),
-            capsule([0, sign * (y_collar + 0.06 * scale), z_shoulder], [0, sign * (shoulder_y - 0.04 * scale), z_shoulder],
-                    m, fill=0.6))  # fmt: skip
-        add(f"{side}_shoulder", [0, sign * shoulder_y, z_shoulder], ua["mass"],
+            capsule(
+                [0, sign * (y_collar + 0.06 * scale), z_shoulder],
+                [0, sign * (shoulder_y - 0.04 * scale), z_shoulder],
+                m,
+                fill=0.6,
+            ),
+        )
+        add(
+            f"{side}_shoulder",
+            [0, sign * shoulder_y, z_shoulder],
+            ua["mass"],
             [0, sign * (shoulder_y + ua["com"]), z_shoulder],
             inertia(ua["mass"], ua["r_sagittal"], ua["r_longitudinal"], ua["r_transverse"]),
-            capsule([0, sign * (shoulder_y + 0.03 * scale), z_shoulder], [0, sign * (y_elbow - 0.02 * scale), z_shoulder],
-                    ua["mass"]))  # fmt: skip
-        add(f"{side}_elbow", [0, sign * y_elbow, z_shoulder], fa["mass"], [0, sign * (y_elbow + fa["com"]), z_shoulder],
+            capsule(
+                [0, sign * (shoulder_y + 0.03 * scale), z_shoulder],
+                [0, sign * (y_elbow - 0.02 * scale), z_shoulder],
+                ua["mass"],
+            ),
+        )
+        add(
+            f"{side}_elbow",
+            [0, sign * y_elbow, z_shoulder],
+            fa["mass"],
+            [0, sign * (y_elbow + fa["com"]), z_shoulder],
             inertia(fa["mass"], fa["r_sagittal"], fa["r_longitudinal"], fa["r_transverse"]),
-            capsule([0, sign * (y_elbow + 0.02 * scale), z_shoulder], [0, sign * (y_wrist - 0.02 * scale), z_shoulder],
-                    fa["mass"]))  # fmt: skip
+            capsule(
+                [0, sign * (y_elbow + 0.02 * scale), z_shoulder],
+                [0, sign * (y_wrist - 0.02 * scale), z_shoulder],
+                fa["mass"],
+            ),
+        )
         m = SPLITS["hand"]["wrist"] * hn["mass"]
-        add(f"{side}_wrist", [0, sign * y_wrist, z_shoulder], m, [0, sign * (y_wrist + hn["com"]), z_shoulder],
+        add(
+            f"{side}_wrist",
+            [0, sign * y_wrist, z_shoulder],
+            m,
+            [0, sign * (y_wrist + hn["com"]), z_shoulder],
             inertia(m, hn["r_sagittal"], hn["r_longitudinal"], hn["r_transverse"]),
-            ("box", np.array([0, sign * (y_wrist + palm / 2), z_shoulder]),
-             np.array([0.04 * scale, palm / 2, 0.015 * scale]), None))  # fmt: skip
+            (
+                "box",
+                np.array([0, sign * (y_wrist + palm / 2), z_shoulder]),
+                np.array([0.04 * scale, palm / 2, 0.015 * scale]),
+                None,
+            ),
+        )
         m = SPLITS["hand"]["hand"] * hn["mass"]
-        add(f"{side}_hand", [0, sign * y_met, z_shoulder], m, [0, sign * (y_met + fingers / 2), z_shoulder],
+        add(
+            f"{side}_hand",
+            [0, sign * y_met, z_shoulder],
+            m,
+            [0, sign * (y_met + fingers / 2), z_shoulder],
             inertia(m, 0.3 * fingers, 0.15 * fingers, 0.3 * fingers),
-            ("box", np.array([0, sign * (y_met + fingers / 2), z_shoulder]),
-             np.array([0.04 * scale, fingers / 2, 0.012 * scale]), None))  # fmt: skip
+            (
+                "box",
+                np.array([0, sign * (y_met + fingers / 2), z_shoulder]),
+                np.array([0.04 * scale, fingers / 2, 0.012 * scale]),
+                None,
+            ),
+        )
     return parts
 
 
@@ -413,18 +513,27 @@ def _add_touch_site(spec, body, name, kind, a, b, r, joint) -> None:
     for target in targets:
         site = {"name": f"{name[:2]}{target}_touch", "group": 3, "rgba": [0.2, 0.4, 0.9, 0.3]}
         if kind == "box":
-            body.add_site(type=mujoco.mjtGeom.mjGEOM_BOX, pos=(np.asarray(a) - joint).tolist(),
-                          size=(np.asarray(b) + 0.01).tolist(), **site)  # fmt: skip
+            body.add_site(
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                pos=(np.asarray(a) - joint).tolist(),
+                size=(np.asarray(b) + 0.01).tolist(),
+                **site,
+            )
         else:
             a, b = np.asarray(a) - joint, np.asarray(b) - joint
             if target == "elbow":  # the forearm's first fifth, around the joint
                 a, b = a - 0.05 * (b - a), a + 0.2 * (b - a)
             elif target == "forearm":
                 a = a + 0.2 * (b - a)
-            body.add_site(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=a.tolist() + b.tolist(),
-                          size=[r + 0.01, 0, 0], **site)  # fmt: skip
-        spec.add_sensor(name=site["name"], type=mujoco.mjtSensor.mjSENS_TOUCH, objtype=mujoco.mjtObj.mjOBJ_SITE,
-                        objname=site["name"])  # fmt: skip
+            body.add_site(
+                type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=a.tolist() + b.tolist(), size=[r + 0.01, 0, 0], **site
+            )
+        spec.add_sensor(
+            name=site["name"],
+            type=mujoco.mjtSensor.mjSENS_TOUCH,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            objname=site["name"],
+        )
 
 
 # Tracked sites at the joint centres, named as on the other bodies where the limb is the same
