@@ -36,7 +36,7 @@ from biomimic.motion.quality import QualityThresholds
 from biomimic.motion.retarget import RetargetConfig, Retargeter
 from biomimic.motion.site_maps import DEFAULT_MAPS, SiteMap, load_site_map
 
-SOURCE_SUFFIXES = (".npz", ".bvh", ".c3d", ".mot", ".sto", ".csv")
+SOURCE_SUFFIXES = (".npz", ".bvh", ".amc", ".c3d", ".mot", ".sto", ".csv")
 SUMMARY_FIELDS = (
     "clip", "status", "file", "frames", "seconds", "flagged", "joint_limit_violation_rate", "tendon_jump_rate",
     "site_rmse_m", "max_penetration_m", "max_floating_m", "foot_skate_m_s", "max_joint_velocity_rad_s",
@@ -100,11 +100,13 @@ def read_markers(path: Path, opts: SourceOptions) -> tuple[list[tuple[str, Marke
     """The point sets of a point-based source, each with a clip-name suffix ('' for a one-person
     file, '_p0', '_p1', ... for each person of a multi-person SMPL-X file), and the format
     family; None for joint-angle tables."""
-    from biomimic.motion import bvh, c3d, smpl
+    from biomimic.motion import asf, bvh, c3d, smpl
 
     suffix = path.suffix.lower()
     if suffix == ".bvh":
         return [("", bvh.load_bvh(path, unit=opts.unit or "cm", up_axis=opts.up_axis or "y"))], "bvh"
+    if suffix == ".amc":
+        return [("", asf.load_asf_amc(asf.skeleton_for(path), path, fps=opts.fps or 120.0))], "asf"
     if suffix == ".c3d":
         return [
             ("", c3d.load_c3d(path, up_axis=opts.up_axis or "z", unit=opts.unit, timeout=opts.c3d_timeout_s))

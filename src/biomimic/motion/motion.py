@@ -150,8 +150,10 @@ class Motion:
         """Write atomically: a crash mid-write never leaves a truncated file at `path`. The
         motion is checked first, so nothing invalid is ever written."""
         self.check()
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        return write_npz(path, self.to_arrays(), crash_label="motion")
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays of its .npz file."""
         arrays = {
             "schema_version": np.int64(SCHEMA_VERSION),
             "fps": np.float64(self.fps),
@@ -168,21 +170,17 @@ class Motion:
             arrays["loop_offset"] = np.asarray(self.loop_offset, dtype=np.float64)
         if self.stance is not None:
             arrays["stance"] = np.asarray(self.stance, dtype=bool)
-        with atomic_open(path, "wb", crash_label="motion") as f:
-            np.savez_compressed(f, **arrays)
-        return path
+        return arrays
 
     @classmethod
     @guarded_loader
     def load(cls, path: str | os.PathLike) -> Motion:
         path = Path(path)
-        if not path.is_file():
-            raise MotionFormatError(f"{path}: no such motion file")
-        try:
-            with np.load(path, allow_pickle=False) as f:
-                data = {k: f[k] for k in f.files}
-        except Exception as exc:  # zipfile, pickle and header errors all mean the same to a user
-            raise MotionFormatError(f"{path}: not a readable .npz motion file ({exc})") from exc
+        return cls.from_arrays(read_npz(path, "motion"), path)
+
+    @classmethod
+    def from_arrays(cls, data: dict[str, np.ndarray], path: Path) -> Motion:
+        """A Motion from the arrays of its .npz file (`path` names it in errors)."""
         missing = [k for k in _REQUIRED if k not in data]
         if missing:
             raise MotionFormatError(f"{path}: missing array(s) {missing}")
@@ -268,3 +266,23 @@ class Motion:
             metadata=meta,
             stance=stance,
         )
+
+
+def write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], crash_label: str) -> Path:
+    """Atomically, so a crash mid-write never leaves a truncated file at `path`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_open(path, "wb", crash_label=crash_label) as f:
+        np.savez_compressed(f, **arrays)
+    return path
+
+
+def read_npz(path: Path, kind: str) -> dict[str, np.ndarray]:
+    """Every array of a .npz file, with no pickled objects allowed."""
+    if not path.is_file():
+        raise MotionFormatError(f"{path}: no such {kind} file")
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            return {k: f[k] for k in f.files}
+    except Exception as exc:  # zipfile, pickle and header errors all mean the same to a user
+        raise MotionFormatError(f"{path}: not a readable .npz {kind} file ({exc})") from exc

@@ -70,7 +70,16 @@ PLUG_IN_GAIT: SiteMap = {
     ),  # fmt: skip
 }
 
-DEFAULT_MAPS = {"smpl": SMPL, "bvh": BVH, "c3d": PLUG_IN_GAIT}
+# CMU ASF/AMC bone names; a bone's point is its end, so each joint centre is the end of the bone
+# before it (the knee: the end of the femur).
+ASF: SiteMap = {
+    "pelvis": ["root"],
+    "torso": ["lowerback"],
+    "head": ["upperneck"],
+    **_bilateral("r", "l", _one_each(("hipjoint", "femur", "tibia", "foot", "clavicle", "humerus", "radius"))),
+}
+
+DEFAULT_MAPS = {"smpl": SMPL, "bvh": BVH, "c3d": PLUG_IN_GAIT, "asf": ASF}
 
 
 def load_site_map(path: str | Path) -> SiteMap:
