@@ -114,7 +114,7 @@ def test_two_subjects_in_one_lab_frame(tmp_path):
 @pytest.mark.parametrize(
     "asf_edit, amc_frames, match",
     [
-        (("direction 0 -1 0\n     length 10", "direction 0 -1\n     length 10"), None, "lfemur.. direction needs 3"),
+        (("direction 0 -1 0\n     length 10", "direction 0 -1\n     length 10"), None, "lfemur. direction needs 3"),
         (("length 0.45", "length -1"), None, "units length must be positive"),
         (("lfemur ltibia", "lfemur nosuch"), None, "unknown bone 'nosuch'"),
         (("dof rx\n", "dof rq\n"), None, "bone 'ltibia' dof"),
