@@ -225,12 +225,23 @@ class Scene:
 _OPTIONS = ("timestep", "integrator", "iterations", "ls_iterations", "solver", "cone", "jacobian", "tolerance")
 
 
+@dataclass(frozen=True)
+class Box:
+    """A static box in the world (a seat, a bed): centre and half sizes (m)."""
+
+    center: tuple[float, float, float]
+    half_size: tuple[float, float, float]
+
+
 def build_scene(
-    entities: dict[str, str], floor: Floor | None = None, positions: dict[str, tuple[float, float, float]] | None = None
+    entities: dict[str, str],
+    floor: Floor | None = None,
+    positions: dict[str, tuple[float, float, float]] | None = None,
+    boxes: dict[str, Box] | None = None,
 ) -> Scene:
     """Registered bodies attached under `<name>/` prefixes (placed at `positions`, default the
-    origin) in one world with a floor. The physics options are the first body's; bodies with
-    another time step cannot share a world."""
+    origin) in one world with a floor and static `boxes` (geoms named by their keys). The
+    physics options are the first body's; bodies with another time step cannot share a world."""
     if not entities:
         raise ConfigError("a scene needs at least one entity")
     spec = mujoco.MjSpec()
@@ -253,6 +264,11 @@ def build_scene(
         frame = spec.worldbody.add_frame(pos=list((positions or {}).get(name, (0.0, 0.0, 0.0))))
         spec.attach(child, prefix=f"{name}/", frame=frame)
     _add_environment(spec, floor or Floor())
+    for name, box in (boxes or {}).items():
+        spec.worldbody.add_geom(
+            name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(box.center), size=list(box.half_size),
+            rgba=[0.55, 0.45, 0.35, 1.0], friction=[1.0, 0.005, 0.0001],
+        )  # fmt: skip
     model = compile_spec(spec)
     indices, site, foot = {}, 0, 0
     for name, info in infos.items():

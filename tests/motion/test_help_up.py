@@ -1,0 +1,105 @@
+"""The generated help-up pair is physically plausible: planted feet, hands together through the
+lift, the seat carrying the recipient until lift-off, no interpenetration, standing at the end."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from biomimic.bodies.scene import build_scene
+from biomimic.motion.help_up import HAND_GAP, PHASES, RECIPIENT, SUPPORTER, Seat, help_up_pair
+
+
+@pytest.fixture(scope="module")
+def pair():
+    return help_up_pair()[0]
+
+
+def _site(motion, name):
+    return motion.site_pos[:, motion.site_names.index(name)]
+
+
+def test_a_valid_pair_on_one_clock(pair):
+    assert pair.roles == ["supporter", "recipient"] and pair.fps == 30.0
+    assert pair.num_frames == round(30 * sum(PHASES.values()))
+    assert pair.motions["recipient"].body == RECIPIENT and pair.motions["supporter"].body == SUPPORTER
+
+
+def test_feet_stay_planted(pair):
+    rec, sup = pair.motions["recipient"], pair.motions["supporter"]
+    for site in ("mimic_ankle_l", "mimic_ankle_r", "mimic_toe_l", "mimic_toe_r"):
+        drift = np.abs(_site(rec, site) - _site(rec, site)[0]).max()
+        assert drift < 1e-3, site  # the recipient never moves its feet
+    before_step = int(30 * (sum(PHASES.values()) - PHASES["step"]))
+    for site in ("mimic_ankle_l", "mimic_ankle_r"):
+        path = _site(sup, site)
+        assert np.abs(path[:before_step] - path[0]).max() < 1e-3  # planted while it holds and pulls
+        assert 0.3 < path[-1, 0] - path[0, 0] < 0.4  # then it steps back 0.35 m
+        speed = np.linalg.norm(np.diff(path, axis=0), axis=1) * 30
+        assert (speed[before_step:] < 1e-3).sum() > 0.3 * len(speed[before_step:])  # one foot at a time
+
+
+def test_hands_are_together_where_the_pair_says_so(pair):
+    sup, rec = pair.motions["supporter"], pair.motions["recipient"]
+    held = pair.contacts
+    assert pair.contact_names == ["supporter/hand_r-recipient/hand_l", "supporter/hand_l-recipient/hand_r"]
+    assert held[:, 0].sum() > 60  # two seconds and more
+    for k, (mine, theirs) in enumerate(
+        (("mimic_fingers_r", "mimic_fingers_l"), ("mimic_fingers_l", "mimic_fingers_r"))
+    ):
+        gap = np.linalg.norm(_site(sup, mine) - _site(rec, theirs), axis=1)
+        assert gap[held[:, k]].max() < HAND_GAP + 0.005  # palm on palm
+        assert gap[~held[:, k]].max() > 0.1  # and apart before the reach ends and after the release
+
+
+def test_the_seat_carries_the_recipient_until_lift_off_and_the_recipient_stands(pair):
+    rec = pair.motions["recipient"]
+    seat = Seat.of(pair)
+    t = np.arange(pair.num_frames) / pair.fps
+    hip = rec.qpos[:, 2]
+    seated = t < 1.8  # reach and lean
+    assert np.abs(hip[seated] - hip[0]).max() < 0.01 and hip[0] - seat.height < 0.12
+    assert hip[-1] > 0.9 * (hip.max())  # standing at the end
+    assert pair.metadata["seat_lift_off_s"] < t[np.argmax(hip > hip[0] + 0.05)] + 0.5
+
+
+def test_no_interpenetration(pair):
+    """Replayed in one scene with both bodies and the seat: no two geoms of the two people, of a
+    person and the seat, or of a person and the floor overlap by more than a centimetre."""
+    seat = Seat.of(pair)
+    scene = build_scene({"supporter": SUPPORTER, "recipient": RECIPIENT}, boxes={"seat": seat.box()})
+    m = scene.model
+    d = mujoco.MjData(m)
+    sup, rec = (scene.entities[r] for r in ("supporter", "recipient"))
+    deepest = {}
+    for f in range(pair.num_frames):
+        d.qpos[sup.qpos] = pair.motions["supporter"].qpos[f]
+        d.qpos[rec.qpos] = pair.motions["recipient"].qpos[f]
+        mujoco.mj_forward(m, d)
+        for c in d.contact[: d.ncon]:
+            owners = tuple(
+                sorted(m.body(m.body_rootid[m.geom_bodyid[g]]).name.split("/")[0] for g in (c.geom1, c.geom2))
+            )
+            deepest[owners] = max(deepest.get(owners, 0.0), -c.dist)
+    assert deepest.get(("recipient", "supporter"), 0.0) < 0.01
+    assert max((v for k, v in deepest.items() if "world" in k), default=0.0) < 0.01, deepest
+
+
+def test_held_hands_touch_the_partners_hand(pair):
+    """Where the pair has contact, each supporter hand is within 3 cm of the recipient's hand
+    (nearest surfaces, fingers or palm)."""
+    scene = build_scene({"supporter": SUPPORTER, "recipient": RECIPIENT})
+    m = scene.model
+    d = mujoco.MjData(m)
+    sup, rec = (scene.entities[r] for r in ("supporter", "recipient"))
+    fromto = np.zeros(6)
+    for f in np.flatnonzero(pair.contacts[:, 0])[::5]:
+        d.qpos[sup.qpos] = pair.motions["supporter"].qpos[f]
+        d.qpos[rec.qpos] = pair.motions["recipient"].qpos[f]
+        mujoco.mj_forward(m, d)
+        for mine, theirs in (("r", "l"), ("l", "r")):
+            near = min(
+                mujoco.mj_geomDistance(m, d, m.geom(f"supporter/{mine}_{a}_geom").id, m.geom(f"recipient/{theirs}_{b}_geom").id, 0.5, fromto)
+                for a in ("hand", "wrist")
+                for b in ("hand", "wrist")
+            )  # fmt: skip
+            assert near < 0.03, (f, mine, near)
