@@ -97,9 +97,12 @@ def test_held_hands_touch_the_partners_hand(pair):
         d.qpos[rec.qpos] = pair.motions["recipient"].qpos[f]
         mujoco.mj_forward(m, d)
         for mine, theirs in (("r", "l"), ("l", "r")):
+            geom = lambda name: m.geom(name).id  # noqa: E731
             near = min(
-                mujoco.mj_geomDistance(m, d, m.geom(f"supporter/{mine}_{a}_geom").id, m.geom(f"recipient/{theirs}_{b}_geom").id, 0.5, fromto)
+                mujoco.mj_geomDistance(
+                    m, d, geom(f"supporter/{mine}_{a}_geom"), geom(f"recipient/{theirs}_{b}_geom"), 0.5, fromto
+                )
                 for a in ("hand", "wrist")
                 for b in ("hand", "wrist")
-            )  # fmt: skip
+            )
             assert near < 0.03, (f, mine, near)
