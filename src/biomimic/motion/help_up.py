@@ -28,7 +28,7 @@ RECIPIENT = "humanoid:height=1.68,mass=62,sex=female"
 SUPPORTER = "humanoid:height=1.78,mass=76,sex=male"
 PHASES = {"reach": 1.0, "lean": 0.8, "rise": 1.6, "stand": 0.6, "release": 0.6, "step": 1.2}
 ARM_JOINTS = ("shoulder_x", "shoulder_y", "shoulder_z", "elbow_z")
-HAND_GAP = 0.075  # m between the two hands' knuckle sites where they hold (palm on palm)
+HAND_GAP = 0.085  # m between the two hands' knuckle sites where they hold (palm on palm)
 
 
 def _arms(forward: bool) -> dict[str, float]:

@@ -1,0 +1,98 @@
+"""Both people of a capture onto their own humanoids, in the capture's one world frame, and the
+pair's quality: each person's report, the deepest interpenetration of the two bodies, how far
+apart the hands are where the source has contact, and how far the two roots' distance drifts
+from the source's.
+
+Each person is retargeted with its body sized to the subject, so no scale is fitted (a fitted
+scale multiplies a subject's points about the world origin, which would move the two people
+relative to each other); per-site offsets are still calibrated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from biomimic.bodies import load_body
+from biomimic.bodies.scene import Box, build_scene
+from biomimic.errors import MotionFormatError
+from biomimic.motion.markers import MarkerSet
+from biomimic.motion.pair import PairMotion
+from biomimic.motion.retarget import RetargetConfig, Retargeter
+from biomimic.motion.site_maps import SiteMap
+
+# A contact part ('hand_r') and the humanoid bodies whose geoms it is.
+PARTS = {"hand": ("wrist", "hand"), "forearm": ("elbow",), "foot": ("ankle", "toe")}
+
+
+def retarget_pair(
+    people: dict[str, tuple[MarkerSet, str, SiteMap | None]],
+    contact_names: list[str] | None = None,
+    contacts: np.ndarray | None = None,
+    cfg: RetargetConfig | None = None,
+    boxes: dict[str, Box] | None = None,
+) -> tuple[PairMotion, dict]:
+    """`people`: {role: (markers, body name, site map or None when the markers are named by the
+    body's sites)}, both captures on one clock. Returns the PairMotion and its quality report."""
+    if len(people) != 2:
+        raise MotionFormatError(f"a pair has two people, got {list(people)}")
+    cfg = dataclasses.replace(cfg or RetargetConfig(), fit_scale=False)
+    motions = {}
+    for role, (markers, body, site_map) in people.items():
+        motions[role] = Retargeter(load_body(body), cfg).retarget(markers, site_map, name=role)
+    pair = PairMotion(motions, list(contact_names or []), contacts, {"retarget": "biomimic.motion.pair_retarget"})
+    roots = {role: m.positions[:, 0] for role, (m, _, _) in people.items()}  # the first point: the pelvis
+    return pair, pair_quality(pair, roots, boxes)
+
+
+def pair_quality(pair: PairMotion, source_roots: dict[str, np.ndarray] | None = None, boxes=None) -> dict:
+    """Each person's retargeting report, and the pair's: interpenetration of the two bodies (m),
+    hand-to-partner distance where the pair has contact (m), drift of the roots' distance (m)."""
+    roles = pair.roles
+    scene = build_scene({r: pair.motions[r].body for r in roles}, boxes=boxes)
+    m = scene.model
+    d = mujoco.MjData(m)
+    owner = np.array([m.body(m.body_rootid[m.geom_bodyid[g]]).name.split("/")[0] for g in range(m.ngeom)])
+    pairs = [_contact_geoms(m, name) for name in pair.contact_names]
+    deepest, contact_gap = 0.0, [0.0] * len(pairs)
+    fromto = np.zeros(6)
+    for f in range(pair.num_frames):
+        for r in roles:
+            d.qpos[scene.entities[r].qpos] = pair.motions[r].qpos[f]
+        mujoco.mj_forward(m, d)
+        for c in d.contact[: d.ncon]:
+            if owner[c.geom1] in roles and owner[c.geom2] in roles and owner[c.geom1] != owner[c.geom2]:
+                deepest = max(deepest, -c.dist)
+        for k, (mine, theirs) in enumerate(pairs):
+            if pair.contacts is not None and pair.contacts[f, k]:
+                near = min(mujoco.mj_geomDistance(m, d, a, b, 1.0, fromto) for a in mine for b in theirs)
+                contact_gap[k] = max(contact_gap[k], near)
+    report = {r: pair.motions[r].metadata.get("quality", {}) for r in roles}
+    report["pair"] = {
+        "max_interpenetration_m": float(deepest),
+        "max_contact_gap_m": dict(zip(pair.contact_names, map(float, contact_gap), strict=True)),
+    }
+    if source_roots is not None:
+        retargeted = np.linalg.norm(_root(pair, roles[0]) - _root(pair, roles[1]), axis=1)
+        source = np.linalg.norm(source_roots[roles[0]] - source_roots[roles[1]], axis=1)
+        n = min(len(retargeted), len(source))
+        report["pair"]["max_root_distance_drift_m"] = float(np.abs(retargeted[:n] - source[:n]).max())
+    return report
+
+
+def _root(pair: PairMotion, role: str) -> np.ndarray:
+    return pair.motions[role].site_pos[:, 0]
+
+
+def _contact_geoms(model: mujoco.MjModel, name: str) -> tuple[list[int], list[int]]:
+    """The geoms of each side of a contact 'role/part_side-role/part_side'."""
+    sides = []
+    for end in name.split("-"):
+        role, part = end.split("/")
+        limb, _, side = part.rpartition("_")
+        if limb not in PARTS or side not in ("l", "r"):
+            raise MotionFormatError(f"contact {name!r}: parts are {sorted(PARTS)} with _l or _r, got {part!r}")
+        sides.append([model.geom(f"{role}/{side}_{b}_geom").id for b in PARTS[limb]])
+    return sides[0], sides[1]
