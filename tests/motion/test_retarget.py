@@ -23,10 +23,11 @@ def test_round_trip_of_a_body_motion(name):
     skate fix, which would rightly change that, is off here; the walk test below keeps it on."""
     body = load_body(name)
     seconds = 0.5 if name == "myofullbody" else 1.0
-    motion = random_motion(body, seconds=seconds, fps=100.0, seed=3)
+    fps = 1.0 / (body.control_substeps * body.model.opt.timestep)  # the body's control rate: 100 Hz, 30 Hz PD
+    motion = random_motion(body, seconds=seconds, fps=fps, seed=3)
     out = Retargeter(body, RetargetConfig(fix_skate=False)).retarget(site_markers(body, motion))
     q = out.metadata["quality"]
-    assert out.num_frames == motion.num_frames and out.fps == 100.0
+    assert out.num_frames == motion.num_frames and out.fps == pytest.approx(fps)
     assert _site_rmse(out.site_pos, motion.site_pos) < 0.01  # against the original sites
     assert q["site_rmse_m"] < 0.01
     assert q["joint_limit_violation_rate"] == 0.0

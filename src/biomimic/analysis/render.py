@@ -10,7 +10,9 @@ import numpy as np
 
 from biomimic.analysis.playback import play
 from biomimic.analysis.policy import load_policy
+from biomimic.bodies import body_info
 from biomimic.errors import BioMimicError
+from biomimic.learn.train import load_run_config
 
 
 def render(
@@ -26,7 +28,8 @@ def render(
     progress: bool = True,
 ) -> Path:
     """`fps` frames per second of video; the policy runs at the control rate in between."""
-    steps = int(seconds * 100)
+    control_hz = body_info(load_run_config(Path(run_dir)).task.body).control_hz  # 100 Hz muscles, 30 Hz PD
+    steps = int(round(seconds * control_hz))
     _, task, policies = load_policy(Path(run_dir), 1, steps, seed, checkpoint)
     model = task.body.model
     try:
