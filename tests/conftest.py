@@ -1,3 +1,9 @@
+import os
+
+# Offscreen rendering on the CPU, as `biomimic` sets it on import: a test module that imports
+# mujoco before biomimic must not lose it.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import pytest  # noqa: E402
 import torch  # noqa: E402
 

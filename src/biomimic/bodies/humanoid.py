@@ -359,30 +359,22 @@ def _body_parts(size: HumanoidSize) -> dict[str, dict]:
                 fill=0.6,
             ),
         )
-        add(
-            f"{side}_shoulder",
-            [0, sign * shoulder_y, z_shoulder],
-            ua["mass"],
-            [0, sign * (shoulder_y + ua["com"]), z_shoulder],
-            inertia(ua["mass"], ua["r_sagittal"], ua["r_longitudinal"], ua["r_transverse"]),
-            capsule(
-                [0, sign * (shoulder_y + 0.03 * scale), z_shoulder],
-                [0, sign * (y_elbow - 0.02 * scale), z_shoulder],
-                ua["mass"],
-            ),
-        )
-        add(
-            f"{side}_elbow",
-            [0, sign * y_elbow, z_shoulder],
-            fa["mass"],
-            [0, sign * (y_elbow + fa["com"]), z_shoulder],
-            inertia(fa["mass"], fa["r_sagittal"], fa["r_longitudinal"], fa["r_transverse"]),
-            capsule(
-                [0, sign * (y_elbow + 0.02 * scale), z_shoulder],
-                [0, sign * (y_wrist - 0.02 * scale), z_shoulder],
-                fa["mass"],
-            ),
-        )
+        for body, limb, start, end in (
+            (f"{side}_shoulder", ua, shoulder_y, y_elbow),
+            (f"{side}_elbow", fa, y_elbow, y_wrist),
+        ):
+            add(
+                body,
+                [0, sign * start, z_shoulder],
+                limb["mass"],
+                [0, sign * (start + limb["com"]), z_shoulder],
+                inertia(limb["mass"], limb["r_sagittal"], limb["r_longitudinal"], limb["r_transverse"]),
+                capsule(
+                    [0, sign * (start + 0.02 * scale), z_shoulder],
+                    [0, sign * (end - 0.02 * scale), z_shoulder],
+                    limb["mass"],
+                ),
+            )
         m = SPLITS["hand"]["wrist"] * hn["mass"]
         add(
             f"{side}_wrist",

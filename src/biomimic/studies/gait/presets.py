@@ -22,6 +22,8 @@ so it always starts from random weights.
 
 from __future__ import annotations
 
+import dataclasses
+
 from biomimic.errors import ConfigError
 from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig
@@ -65,31 +67,17 @@ def preset(name: str, recipe: str = "tracking", from_scratch: bool = False) -> T
     std_cap = 0.0 if scratch else FINE_TUNE_STD
     # Correlated noise belongs to the tracking recipe's stages; the thesis' PPO had white noise.
     noise = NOISE_CORRELATION if tracking else 0.0
+    level = GaitConfig(
+        recipe=task_recipe, body="legs22", motion="walk", gait=gait, follow_radius=FOLLOW, start_segments=START_SEGMENTS
+    )
     if name == "walk-level":
-        task = GaitConfig(
-            recipe=task_recipe,
-            body="legs22",
-            motion="walk",
-            gait=gait,
-            follow_radius=FOLLOW,
-            start_segments=START_SEGMENTS,
-        )
+        task = level
         ppo = PPOConfig(total_steps=14_000_000, symmetry_coef=symmetry, max_action_std=std_cap, noise_correlation=noise)
         return TrainConfig(task=task, ppo=ppo, init_from="" if scratch else "legs22-walk")
     if name == "walk-rough":
         # Sixteen terrains (seeds 0-15; the gait report walks on seeds from 100) and ground
         # friction 0.6-1.2 around the scene's 1.0: a gait for rough ground, not for one strip of it.
-        task = GaitConfig(
-            recipe=task_recipe,
-            body="legs22",
-            motion="walk",
-            gait=gait,
-            follow_radius=FOLLOW,
-            start_segments=START_SEGMENTS,
-            terrain="rough",
-            ground_variants=16,
-            friction_range=(0.6, 1.2),
-        )
+        task = dataclasses.replace(level, terrain="rough", ground_variants=16, friction_range=(0.6, 1.2))
         ppo = PPOConfig(total_steps=12_500_000, symmetry_coef=symmetry, max_action_std=std_cap, noise_correlation=noise)
         start = "" if scratch else "walk-level"
         return TrainConfig(task=task, ppo=ppo, terrain_curriculum=(0.02, 0.04, 0.06), init_from=start)
