@@ -15,7 +15,7 @@ from biomimic.errors import BioMimicError
 from biomimic.learn.train import TrainConfig
 from biomimic.motion.ablation import AblationConfig
 from biomimic.motion.benchmark import RetargetBenchConfig
-from biomimic.motion.dataset import DatasetConfig
+from biomimic.motion.dataset import DatasetConfig, SourceOptions
 from biomimic.studies.gait.cli import Demo, Gait, GaitStudy, TrainGait
 
 
@@ -274,6 +274,42 @@ class Retarget:
 
 
 @dataclass
+class RetargetPair:
+    """Retarget a two-person capture (two files on one clock in one lab frame, e.g. CMU 22_01.amc
+    and 23_01.amc, or Inter-X's two SMPL-X files) onto two humanoids sized to the subjects: a
+    PairMotion with hand contacts where the source's hands meet, and the pair's quality report."""
+
+    supporter: tyro.conf.Positional[Path]
+    recipient: tyro.conf.Positional[Path]
+    out: Path = Path("pair.npz")
+    supporter_body: str = "humanoid"
+    """The supporter's body, sized to the subject: humanoid:height=M,mass=KG,sex=male|female."""
+    recipient_body: str = "humanoid"
+    contact_distance: float = 0.1
+    """A supporter hand this close (m) to a recipient hand in the source is in contact."""
+    source: SourceOptions = field(default_factory=SourceOptions)
+
+    def execute(self) -> None:
+        from biomimic.atomic import write_atomic
+        from biomimic.motion.pair_retarget import retarget_pair_files
+
+        sources = {
+            "supporter": (self.supporter, self.supporter_body),
+            "recipient": (self.recipient, self.recipient_body),
+        }
+        pair, report = retarget_pair_files(sources, self.source, self.contact_distance)
+        pair.save(self.out)
+        write_atomic(self.out.with_suffix(".quality.json"), json.dumps(report, indent=1))
+        both = report["pair"]
+        print(
+            f"{pair.num_frames} frames at {pair.fps:g} fps; interpenetration {both['max_interpenetration_m']:.3f} m, "
+            f"root-distance drift {both['max_root_distance_drift_m']:.3f} m; "
+            + ", ".join(f"{r} site RMSE {report[r]['site_rmse_m']:.3f} m" for r in pair.roles)
+        )
+        print(f"written: {self.out}, {self.out.with_suffix('.quality.json')}")
+
+
+@dataclass
 class MakeClips:
     """Write generated clips (variations of a body's bundled walk, or random joint motions) as C3D
     markers at its mimic sites: data with a known answer for `retarget` and benchmarks."""
@@ -325,6 +361,7 @@ COMMANDS = {
     "motion-info": MotionInfo,
     "build-walk": BuildWalk,
     "retarget": Retarget,
+    "retarget-pair": RetargetPair,
     "make-clips": MakeClips,
     "retarget-ablation": RetargetAblation,
 }

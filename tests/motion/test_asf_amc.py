@@ -139,8 +139,8 @@ def test_garbage_is_a_format_error(tmp_path):
         parse_asf(tmp_path / "x.asf")
 
 
-def _cmu_legs_asf() -> str:
-    """A CMU-named skeleton (lab frame y up, facing +z, left +x): pelvis, legs and back."""
+def _cmu_asf() -> str:
+    """A CMU-named skeleton (lab frame y up, facing +z, left +x): pelvis, legs, back and arms."""
     bones, hierarchy = [], {"root": ["lhipjoint", "rhipjoint", "lowerback"]}
     for side, x in (("l", 1.0), ("r", -1.0)):
         bones += [
@@ -151,8 +151,18 @@ def _cmu_legs_asf() -> str:
         ]
         hierarchy.update({f"{side}hipjoint": [f"{side}femur"], f"{side}femur": [f"{side}tibia"]})
         hierarchy[f"{side}tibia"] = [f"{side}foot"]
-    bones += [("lowerback", (0, 1, 0), 2.5, "rx ry rz"), ("upperneck", (0, 1, 0), 7.0, "rx")]
-    hierarchy["lowerback"] = ["upperneck"]
+        bones += [
+            (f"{side}clavicle", (x, 0.2, 0), 3.0, "ry rz"),
+            (f"{side}humerus", (x, 0, 0), 5.0, "rx ry rz"),
+            (f"{side}radius", (x, 0, 0), 4.5, "rx"),
+        ]
+        hierarchy.update({f"{side}clavicle": [f"{side}humerus"], f"{side}humerus": [f"{side}radius"]})
+    bones += [
+        ("lowerback", (0, 1, 0), 2.5, "rx ry rz"),
+        ("thorax", (0, 1, 0), 5.5, "rx"),
+        ("upperneck", (0, 1, 0), 1.5, "rx"),
+    ]
+    hierarchy.update({"lowerback": ["thorax"], "thorax": ["upperneck", "lclavicle", "rclavicle"]})
     blocks = "".join(
         f"  begin\n    name {n}\n    direction {d[0]} {d[1]} {d[2]}\n    length {length}\n    axis 0 0 0 XYZ\n"
         f"    dof {dof}\n  end\n"
@@ -172,7 +182,7 @@ def test_a_cmu_capture_retargets_through_the_dataset_job(tmp_path, monkeypatch):
 
     src = tmp_path / "cmu" / "22"
     src.mkdir(parents=True)
-    (src / "22.asf").write_text(_cmu_legs_asf())
+    (src / "22.asf").write_text(_cmu_asf())
     frames = []
     for t in range(120):  # 1 s at 120 fps: walking forward with the thighs swinging
         swing = 20 * np.sin(2 * np.pi * t / 120)
@@ -189,3 +199,26 @@ def test_a_cmu_capture_retargets_through_the_dataset_job(tmp_path, monkeypatch):
         (row,) = list(csv.DictReader(f))
     assert row["clip"] == "22_01" and row["status"] == "done" and int(row["frames"]) == 100  # 100 Hz control
     assert float(row["site_rmse_m"]) < 0.05
+
+
+def test_a_two_person_capture_retargets_as_a_pair(tmp_path):
+    """Two CMU-style subjects on one clock in one lab frame (the supporter 1.2 m in front,
+    turned to face the other) through `biomimic retarget-pair`: a PairMotion whose two people keep
+    their distance, and the pair's quality report beside it."""
+    import json
+
+    from biomimic.cli import main
+    from biomimic.motion.pair import PairMotion
+
+    for subject, root in (("23", "0 17.6 21.3 0 180 0"), ("22", "0 17.6 0 0 0 0")):
+        (tmp_path / f"{subject}.asf").write_text(_cmu_asf())
+        (tmp_path / f"{subject}_01.amc").write_text(_amc([dict(root=root)] * 60))
+    out = tmp_path / "pair.npz"
+    args = ["retarget-pair", str(tmp_path / "23_01.amc"), str(tmp_path / "22_01.amc"), "--out", str(out)]
+    assert main([*args, "--recipient-body", "humanoid:height=1.6,mass=55,sex=female"]) == 0
+    pair = PairMotion.load(out)
+    assert pair.roles == ["supporter", "recipient"] and pair.fps == 30.0
+    gap = np.linalg.norm(pair.motions["supporter"].qpos[:, :2] - pair.motions["recipient"].qpos[:, :2], axis=1)
+    np.testing.assert_allclose(gap, 21.3 * UNIT, atol=0.05)  # 1.2 m apart, as captured
+    report = json.loads(out.with_suffix(".quality.json").read_text())
+    assert report["pair"]["max_root_distance_drift_m"] < 0.05 and report["pair"]["max_interpenetration_m"] == 0.0

@@ -11,6 +11,7 @@ relative to each other); per-site offsets are still calibrated.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -19,8 +20,8 @@ from biomimic.bodies import load_body
 from biomimic.bodies.scene import Box, build_scene
 from biomimic.errors import MotionFormatError
 from biomimic.motion.markers import MarkerSet
-from biomimic.motion.pair import PairMotion
-from biomimic.motion.retarget import RetargetConfig, Retargeter
+from biomimic.motion.pair import ROLES, PairMotion
+from biomimic.motion.retarget import RetargetConfig, Retargeter, map_to_sites, resample_markers
 from biomimic.motion.site_maps import SiteMap
 
 # A contact part ('hand_r') and the humanoid bodies whose geoms it is.
@@ -43,8 +44,17 @@ def retarget_pair(
     for role, (markers, body, site_map) in people.items():
         motions[role] = Retargeter(load_body(body), cfg).retarget(markers, site_map, name=role)
     pair = PairMotion(motions, list(contact_names or []), contacts, {"retarget": "biomimic.motion.pair_retarget"})
-    roots = {role: m.positions[:, 0] for role, (m, _, _) in people.items()}  # the first point: the pelvis
-    return pair, pair_quality(pair, roots, boxes)
+    return pair, pair_quality(
+        pair, {role: mapped_sites(*person).positions[:, 0] for role, person in people.items()}, boxes
+    )
+
+
+def mapped_sites(markers: MarkerSet, body_name: str, site_map: SiteMap | None) -> MarkerSet:
+    """A capture's points on the body's sites (the pelvis first), at the body's control rate."""
+    body = load_body(body_name)
+    sites = map_to_sites(markers, body, site_map) if site_map is not None else markers
+    sites = sites.combine({n: [n] for n, _ in body.info.mimic_sites if n in sites.names})  # the body's order
+    return resample_markers(sites, 1.0 / (body.control_substeps * body.model.opt.timestep))
 
 
 def pair_quality(pair: PairMotion, source_roots: dict[str, np.ndarray] | None = None, boxes=None) -> dict:
@@ -96,3 +106,48 @@ def _contact_geoms(model: mujoco.MjModel, name: str) -> tuple[list[int], list[in
             raise MotionFormatError(f"contact {name!r}: parts are {sorted(PARTS)} with _l or _r, got {part!r}")
         sides.append([model.geom(f"{role}/{side}_{b}_geom").id for b in PARTS[limb]])
     return sides[0], sides[1]
+
+
+def source_hand_contacts(pair_sites: dict[str, MarkerSet], distance: float) -> tuple[list[str], np.ndarray]:
+    """Where the source has hand contact: each supporter hand within `distance` (m) of a
+    recipient hand, from the sites the two captures were mapped onto (both on one clock)."""
+    sup, rec = pair_sites["supporter"], pair_sites["recipient"]
+    names, flags = [], []
+    for mine in "rl":
+        for theirs in "rl":
+            a, b = f"mimic_hand_{mine}", f"mimic_hand_{theirs}"
+            if a in sup.names and b in rec.names:
+                n = min(sup.num_frames, rec.num_frames)
+                pa, pb = sup.positions[:n, sup.names.index(a)], rec.positions[:n, rec.names.index(b)]
+                gap = np.linalg.norm(pa - pb, axis=1)
+                names.append(f"supporter/hand_{mine}-recipient/hand_{theirs}")
+                flags.append(gap < distance)  # a lost marker (NaN) is no contact
+    return names, np.stack(flags, axis=1) if flags else np.zeros((0, 0), dtype=bool)
+
+
+def retarget_pair_files(
+    sources: dict[str, tuple[str, str]], opts=None, contact_distance: float = 0.1, cfg: RetargetConfig | None = None
+) -> tuple[PairMotion, dict]:
+    """`sources`: {'supporter': (file, body), 'recipient': (file, body)}, two captures on one
+    clock in one lab frame (any format `biomimic retarget` reads). Hand contacts where the
+    source's hands are within `contact_distance`."""
+    from biomimic.motion.dataset import SourceOptions, read_markers, site_map_for
+
+    opts = opts or SourceOptions()
+    if set(sources) != set(ROLES):
+        raise MotionFormatError(f"a pair's roles are {ROLES}, got {sorted(sources)}")
+    people = {}
+    for role in ROLES:
+        path, body_name = sources[role]
+        found = read_markers(Path(path), opts)
+        if found is None or len(found[0]) != 1:
+            raise MotionFormatError(f"{path}: the {role} needs one person's points (a point-based format)")
+        (_, markers), fmt = found[0][0], found[1]
+        site_names = [n for n, _ in load_body(body_name).info.mimic_sites]
+        people[role] = (markers, body_name, site_map_for(markers, site_names, fmt, opts))
+    mapped = {role: mapped_sites(*person) for role, person in people.items()}
+    names, flags = source_hand_contacts(mapped, contact_distance)
+    pair, _ = retarget_pair(people, cfg=cfg)  # checks that the two are on one clock
+    if names:
+        pair = PairMotion(pair.motions, names, flags, pair.metadata)
+    return pair, pair_quality(pair, {role: m.positions[:, 0] for role, m in mapped.items()})
