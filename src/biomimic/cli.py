@@ -310,6 +310,21 @@ class RetargetPair:
 
 
 @dataclass
+class MakeHelpUp:
+    """Write the help-up pair the code generates (a recipient rising from a box, a supporter
+    holding and pulling, then stepping back) as a PairMotion, its seat in the metadata."""
+
+    out: tyro.conf.Positional[Path] = Path("help_up.npz")
+
+    def execute(self) -> None:
+        from biomimic.motion.help_up import help_up_pair
+
+        pair, seat = help_up_pair()
+        pair.save(self.out)
+        print(f"{pair.num_frames} frames at {pair.fps:g} fps, seat {seat.height:.2f} m high; written: {self.out}")
+
+
+@dataclass
 class MakeClips:
     """Write generated clips (variations of a body's bundled walk, or random joint motions) as C3D
     markers at its mimic sites: data with a known answer for `retarget` and benchmarks."""
@@ -362,6 +377,7 @@ COMMANDS = {
     "build-walk": BuildWalk,
     "retarget": Retarget,
     "retarget-pair": RetargetPair,
+    "make-help-up": MakeHelpUp,
     "make-clips": MakeClips,
     "retarget-ablation": RetargetAblation,
 }
