@@ -188,6 +188,24 @@ def test_bvh_channel_order_is_honoured(tmp_path):
     np.testing.assert_allclose(xzy.positions[1, 2] - xzy.positions[1, 1], Rx @ Rz @ down, atol=1e-9)
 
 
+def test_a_rest_pose_frame_0_is_left_out(tmp_path):
+    """The CMU BVH release puts the skeleton's reference pose in frame 0 (root rotation exactly
+    zero) and jumps from it to the motion (issue 16, item 8): it is left out, with a warning and
+    a note in the metadata; a clip whose frame 0 is motion keeps it."""
+    motion = [f"{t} 90 0 {85 + t} 0 0 {30 + 0.5 * t} 0 0" for t in range(10)]  # turned 85 deg, knee bent
+    text = BVH.format(order="Zrotation Xrotation Yrotation", frames="\n".join(["0 90 0 0 0 0 0 0 0", *motion]))
+    (tmp_path / "cmu.bvh").write_text(text.replace("Frames: 2", "Frames: 11"))
+    with pytest.warns(UserWarning, match="frame 0 is a rest pose"):
+        m = load_bvh(tmp_path / "cmu.bvh")
+    assert m.num_frames == 10 and m.metadata["dropped_rest_pose_frame"] is True
+    smooth = BVH.format(order="Zrotation Xrotation Yrotation", frames="\n".join(motion)).replace(
+        "Frames: 2", "Frames: 10"
+    )
+    (tmp_path / "motion.bvh").write_text(smooth)
+    kept = load_bvh(tmp_path / "motion.bvh")
+    assert kept.num_frames == 10 and kept.metadata["dropped_rest_pose_frame"] is False
+
+
 def test_malformed_bvh_files(tmp_path):
     with pytest.raises(MotionFormatError, match="unknown channel 'Wrotation'"):
         load_bvh(_bvh(tmp_path / "c.bvh", order="Zrotation Wrotation Yrotation"))

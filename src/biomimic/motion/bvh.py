@@ -11,6 +11,7 @@ large dependencies; the format is small.
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -147,6 +148,22 @@ class _Parser:
         return self.joints, 1.0 / frame_time, data
 
 
+def rest_pose_frame(joints: list[_Joint], data: np.ndarray) -> bool:
+    """Whether frame 0 is a rest pose rather than motion: the CMU release (and others written by
+    MotionBuilder) put the skeleton's reference pose there, root rotation exactly zero, and the
+    clip jumps from it to its first real frame. Detected as: root rotation channels all zero,
+    and a jump to frame 1 (angles wrapped) over 30 deg and over three times any later change."""
+    root = joints[0]
+    rotations = [root.channel_start + k for k, c in enumerate(root.channels) if c.endswith("rotation")]
+    if data.shape[0] < 3 or not rotations or np.any(data[0, rotations] != 0.0):
+        return False
+    angles = [j.channel_start + k for j in joints for k, c in enumerate(j.channels) if c.endswith("rotation")]
+    step = np.abs(np.diff(data[:, angles], axis=0))
+    step = np.minimum(step, 360.0 - step % 360.0)  # 359 deg is a 1 deg turn written the other way
+    first, later = step[0].max(), np.percentile(step[1:].max(axis=1), 99)
+    return bool(first > 30.0 and first > 3.0 * later)
+
+
 def _is_number(s: str) -> bool:
     try:
         float(s)
@@ -166,6 +183,10 @@ def load_bvh(path: str | os.PathLike, unit: str = "cm", up_axis: str = "y") -> M
     except UnicodeDecodeError as exc:
         raise MotionFormatError(f"{path}: not a text BVH file ({exc})") from exc
     joints, fps, data = _Parser(text, path).parse()
+    rest = rest_pose_frame(joints, data)
+    if rest:
+        data = data[1:]
+        warnings.warn(f"{path}: frame 0 is a rest pose (as in the CMU BVH release), left out", stacklevel=2)
     T = data.shape[0]
     if T < 2:
         raise MotionFormatError(f"{path}: needs at least 2 frames, has {T}")
@@ -191,5 +212,5 @@ def load_bvh(path: str | os.PathLike, unit: str = "cm", up_axis: str = "y") -> M
             rot[:, j] = parent_rot @ local_rot
             pos[:, j] = pos[:, joint.parent] + np.einsum("tij,tj->ti", parent_rot, translation)
     names = [j.name for j in joints]
-    meta = {"format": "bvh", "channels": int(data.shape[1])}
+    meta = {"format": "bvh", "channels": int(data.shape[1]), "dropped_rest_pose_frame": rest}
     return MarkerSet(fps, names, pos, rot, str(path), meta).to_world(unit, up_axis)
