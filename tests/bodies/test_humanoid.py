@@ -187,3 +187,15 @@ def test_standing_on_its_own_pd_for_a_second():
     for _ in range(30):
         assert not sim.step(torch.zeros(1, body.model.nu)).any()
     assert float(sim.state().qpos[0, 2]) > 0.9 * start
+
+
+def test_the_bundled_cmu_clips_load_on_the_humanoid():
+    """CMU motion capture retargeted onto the default humanoid ships with its acknowledgement;
+    the clip the retargeter flagged (111_10, 5.2 cm site error) is in neither split."""
+    from biomimic.motion.library import load_motion, load_motions
+
+    clips = load_motions("cmu", "humanoid", "train")
+    assert sorted(m.metadata["name"] for m in clips) == ["02_02", "111_11", "111_18"]
+    assert all(m.body == "humanoid" and "mocap.cs.cmu.edu" in m.metadata["acknowledgement"] for m in clips)
+    assert all(m.fps == 30.0 and not m.metadata["quality"]["flagged"] for m in clips)
+    assert load_motion("walk", "humanoid").metadata["name"] == "02_02"

@@ -16,7 +16,15 @@ from biomimic.atomic import write_atomic
 from biomimic.errors import MotionFormatError
 from biomimic.motion.motion import Motion
 
-BUNDLED = {"legs22": "legs22_walk.npz", "myolegs": "myolegs_walk.npz", "myofullbody": "myofullbody_walk.npz"}
+BUNDLED = {
+    "legs22": "legs22_walk.npz",
+    "myolegs": "myolegs_walk.npz",
+    "myofullbody": "myofullbody_walk.npz",
+    "humanoid": "humanoid_cmu/02_02.npz",  # CMU's walk (subject 2), not a cyclic gait
+}
+# Bundled motion libraries, by name: CMU motion capture retargeted onto the default humanoid
+# (walk, get up from a chair twice, pick up; NOTICE.md).
+BUNDLED_LIBRARIES = {("cmu", "humanoid"): "humanoid_cmu"}
 MANIFEST = "library.json"
 SPLITS = ("train", "test", "all")
 
@@ -70,8 +78,11 @@ def library_files(folder: Path, split: str) -> list[Path]:
 
 
 def load_motions(source: str, body: str, split: str = "train") -> list[Motion]:
-    """One motion (a file or 'walk') or every clip of a library folder's `split`."""
+    """One motion (a file or 'walk') or every clip of a library folder's `split` ('cmu': the
+    bundled CMU clips of the humanoid)."""
     path = Path(source)
+    if (source, body) in BUNDLED_LIBRARIES:
+        path = Path(str(files("biomimic.motion.data") / BUNDLED_LIBRARIES[(source, body)]))
     if source != "walk" and path.is_dir():
         motions = [Motion.load(p) for p in library_files(path, split)]
         wrong = [m.metadata.get("name", "?") for m in motions if m.body != body]
