@@ -50,9 +50,7 @@ def test_no_import_goes_up_a_layer():
 
 
 def test_no_import_circle():
-    edges = _imports()
-    # A package's __init__ re-exporting its own modules is not a circle between modules.
-    edges = {a: {b for b in bs if not a.startswith(b + ".")} for a, bs in edges.items()}
+    edges = _imports()  # a module importing its own package counts: the package imports it back
     state, stack, circles = {}, [], []
 
     def visit(node):

@@ -23,10 +23,10 @@ from typing import ClassVar
 
 import torch
 
+import biomimic.tasks.recipes.tracking as tr
 from biomimic.errors import ConfigError
 from biomimic.tasks.config import ImitationConfig
 from biomimic.tasks.geometry import to_frame
-from biomimic.tasks.recipes import tracking as tr
 from biomimic.tasks.terms import DoneTerm, ObsTerm, Recipe, RewardFactor, RewardTerm, StepContext
 
 THESIS_JOINTS = tuple(f"{j}_{s}" for s in "rl" for j in ("hip_flexion", "hip_adduction", "knee_angle", "ankle_angle"))
