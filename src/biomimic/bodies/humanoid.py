@@ -287,23 +287,20 @@ def _body_parts(size: HumanoidSize) -> dict[str, dict]:
     )
     for side, sign in (("l", 1.0), ("r", -1.0)):
         # Legs.
-        th, sh, ft = seg["thigh"], seg["shank"], seg["foot"]
-        add(
-            f"{side}_hip",
-            [0, sign * hip_y, z_hip],
-            th["mass"],
-            [0, sign * hip_y, z_hip - th["com"] * fit],
-            inertia(th["mass"], th["r_transverse"], th["r_sagittal"], th["r_longitudinal"]),
-            capsule([0, sign * hip_y, z_hip - 0.05 * scale], [0, sign * hip_y, z_knee + 0.03 * scale], th["mass"]),
+        ft = seg["foot"]
+        legs = (
+            (f"{side}_hip", seg["thigh"], z_hip, z_knee, 0.05),
+            (f"{side}_knee", seg["shank"], z_knee, z_ankle, 0.03),
         )
-        add(
-            f"{side}_knee",
-            [0, sign * hip_y, z_knee],
-            sh["mass"],
-            [0, sign * hip_y, z_knee - sh["com"] * fit],
-            inertia(sh["mass"], sh["r_transverse"], sh["r_sagittal"], sh["r_longitudinal"]),
-            capsule([0, sign * hip_y, z_knee - 0.03 * scale], [0, sign * hip_y, z_ankle + 0.03 * scale], sh["mass"]),
-        )
+        for body, limb, top, bottom, inset in legs:
+            add(
+                body,
+                [0, sign * hip_y, top],
+                limb["mass"],
+                [0, sign * hip_y, top - limb["com"] * fit],
+                inertia(limb["mass"], limb["r_transverse"], limb["r_sagittal"], limb["r_longitudinal"]),
+                capsule([0, sign * hip_y, top - inset * scale], [0, sign * hip_y, bottom + 0.03 * scale], limb["mass"]),
+            )
         width = FOOT_WIDTH * h
         rear = SPLITS["foot"]["ankle"] * ft["mass"]
         rear_len = (MTP - HEEL) * foot
