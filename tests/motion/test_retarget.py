@@ -130,3 +130,24 @@ def test_ablation_shows_what_limits_and_couplings_buy(tmp_path):
     assert full["joint_limit_violation_rate"] == 0.0
     assert none["joint_limit_violation_rate"] > 0.0
     assert (tmp_path / "a.json").is_file()
+
+
+def test_a_source_read_with_the_wrong_up_axis_is_flagged_with_a_hint(tmp_path):
+    """Issue 16, item 14: the shipped walk written as a y-up C3D and read as z-up lies on its side;
+    the report flags it and names the likely cause. Read with the right axis, it is upright."""
+    from biomimic.motion.c3d import load_c3d
+    from biomimic.motion.library import load_motion
+    from biomimic.motion.markers import up_rotation
+    from biomimic.motion.synthetic import write_c3d
+
+    body = load_body("legs22")
+    walk = load_motion("walk", "legs22").resample(100.0, body.model)
+    short = type(walk)(100.0, walk.qpos[:60], walk.qvel[:60], walk.joint_names, walk.body)
+    markers = site_markers(body, short, with_rotations=False)
+    y_up = MarkerSet(markers.fps, markers.names, markers.positions @ up_rotation("y"), source="y-up")  # z -> y
+    path = write_c3d(y_up, tmp_path / "yup.c3d")
+    wrong = Retargeter(body).retarget(load_c3d(path, up_axis="z")).metadata["quality"]
+    right = Retargeter(body).retarget(load_c3d(path, up_axis="y")).metadata["quality"]
+    assert wrong["upright"] < 0.3 and wrong["flagged"]
+    assert any("--source.up-axis" in r for r in wrong["reasons"])
+    assert right["upright"] > 0.9 and not any("upright" in r for r in right["reasons"])

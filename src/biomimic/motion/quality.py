@@ -146,6 +146,9 @@ class QualityThresholds:
     """A sole point this close to the floor is in contact (tight: a swinging toe passes within a centimetre)."""
     max_foot_skate_m_s: float = 0.1
     max_joint_velocity_rad_s: float = 30.0
+    min_upright: float = 0.5
+    """Median cosine of the ankles-to-pelvis line with the vertical below which a clip is flagged:
+    a body lying down for most of a clip is more often a source read with the wrong up axis."""
 
 
 @dataclass
@@ -158,6 +161,7 @@ class RetargetQuality:
     max_floating_m: float  # highest the lower foot is above the floor
     foot_skate_m_s: float  # mean horizontal speed of a foot in contact (its slower site)
     max_joint_velocity_rad_s: float
+    upright: float = 1.0  # median cosine of the ankles-to-pelvis line with the vertical (targets)
     flagged: bool = False
     reasons: tuple[str, ...] = ()
 
@@ -264,6 +268,21 @@ def retarget_quality(
         "foot_skate_m_s": th.max_foot_skate_m_s,
         "max_joint_velocity_rad_s": th.max_joint_velocity_rad_s,
     }
+    q.upright = upright(targets)
     q.reasons = tuple(f"{k} {getattr(q, k):.4g} > {v:g}" for k, v in limits.items() if getattr(q, k) > v)
+    if q.upright < th.min_upright:
+        q.reasons += (f"upright {q.upright:.2f} < {th.min_upright:g} (lying down, or is --source.up-axis wrong?)",)
     q.flagged = bool(q.reasons)
     return q
+
+
+def upright(targets) -> float:
+    """Median over frames of the cosine between the vertical and the line from the ankles' midpoint
+    to the pelvis (1: standing; near 0: lying); 1 when the targets lack those sites."""
+    names = targets.names
+    ankles = [names.index(n) for n in ("mimic_ankle_r", "mimic_ankle_l") if n in names]
+    if "mimic_pelvis" not in names or not ankles:
+        return 1.0
+    line = targets.positions[:, names.index("mimic_pelvis")] - targets.positions[:, ankles].mean(axis=1)
+    cos = line[:, 2] / np.maximum(np.linalg.norm(line, axis=1), 1e-9)
+    return float(np.median(cos))
