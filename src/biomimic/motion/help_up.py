@@ -161,19 +161,18 @@ def help_up_pair(fps: float = 30.0) -> tuple[PairMotion, Seat]:
     seat_h = rec.ankle_height + rec.shank - thigh_r - 0.005  # thighs level on it, knees over the ankles
     seated = np.array([ankle[0] + 0.08 - rec.thigh, seat_h + thigh_r - 0.003])  # resting 3 mm into it
     standing = np.array([ankle[0] - 0.02, rec.ankle_height + rec.thigh + rec.shank - 0.01])
-    lean, rise = smooth(phase["lean"]), smooth(phase["rise"])  # noqa: F841 (lean is the supporter's pull too)
+    lean, rise = smooth(phase["lean"]), smooth(phase["rise"])
     pitch = np.radians(28.0) * (lean - rise)  # with the spine: the trunk 45 deg forward, hips flexed 118 deg
     hips = seated + np.outer(rise, standing - seated)
-    # The hands let go as the supporter steps back: they separate, each kept in front of its own
-    # body, and only then lower (lowering them in place would sweep them through the partner).
+    # The hands let go as the supporter steps back, each moving from the grip to hang beside its
+    # own body, the recipient's first (lowering both at once would sweep one through the other).
     reach, step = smooth(phase["reach"]), phase["step"]
-    # the recipient's hands drop away first, then the supporter's follow
     release = {rec: smooth(np.clip(step / 0.5, 0.0, 1.0)), sup: smooth(np.clip((step - 0.2) / 0.6, 0.0, 1.0))}
     # The supporter: facing the recipient (yaw 180 deg) a stride away, leaning back while it
     # pulls; then it lets go and steps back 0.35 m, the right foot, then the left.
     stance_x = 0.60
     pull = np.radians(-8.0) * (lean - smooth(phase["release"]))
-    rec_q, sup_q, solutions, held_at = [], [], {}, None
+    rec_q, sup_q, solutions, held_at = [], [], {}, {}
     arms = {p: [p.q[f"{s}_{j}"] for s in "lr" for j in ARM_JOINTS] for p in (rec, sup)}
     for t in range(len(times)):
         joints = {}
@@ -197,10 +196,9 @@ def help_up_pair(fps: float = 30.0) -> tuple[PairMotion, Seat]:
             other = "r" if side == "l" else "l"
             mine, theirs = rec.site(r, f"mimic_shoulder_{side}"), sup.site(q, f"mimic_shoulder_{other}")
             meet = 0.5 * (mine + theirs) - [0.0, 0.0, 0.15]
-            if held_at is None or step[t] <= 0:
-                held_at = {} if held_at is None else held_at
+            if step[t] <= 0:  # where the hands are when the supporter begins to step back
                 held_at[side] = meet
-            meet = held_at[side] if step[t] > 0 else meet
+            meet = held_at[side]
             for person, shoulder, targets, site, gap in (
                 (rec, mine, targets_r, side, -1),
                 (sup, theirs, targets_s, other, 1),
