@@ -394,12 +394,43 @@ def test_opensim4_state_labels_name_the_coordinates(tmp_path, legs22):
     sto.write_text(
         "version=1\ninDegrees=no\nendheader\n"
         "time\t/jointset/knee_r/knee_angle_r/value\t/jointset/knee_r/knee_angle_r/speed\n"
-        "0.0\t-0.3\t0.5\n0.01\t-0.31\t0.5\n0.02\t-0.32\t0.5\n"
+        "0.0\t0.3\t0.5\n0.01\t0.31\t0.5\n0.02\t0.32\t0.5\n"
     )
     m = load_opensim(sto, legs22, strict=True)  # strict: every column maps onto the body
     knee = legs22.model.jnt_qposadr[mujoco.mj_name2id(legs22.model, mujoco.mjtObj.mjOBJ_JOINT, "knee_angle_r")]
-    np.testing.assert_allclose(m.qpos[:, knee], [0.3, 0.31, 0.32])  # legs22's knee flexes negative
+    np.testing.assert_allclose(m.qpos[:, knee], [-0.3, -0.31, -0.32])  # legs22's knee flexes negative
     assert m.metadata["mapped_columns"] == ["knee_angle_r"]
+
+
+def test_a_gait2392_knee_sign_is_detected_and_flipped(tmp_path, legs22):
+    """Issue 16, item 1: the gait2392 family stores knee flexion negative. The bundled walk's
+    knee angles written that way land as the walk's own (no hyperextension), with a warning and
+    the convention in the metadata; stated explicitly, the sign is taken as stated."""
+    import mujoco
+
+    from biomimic.motion.library import load_motion
+    from biomimic.motion.quality import joint_limit_violation_rate
+
+    walk = load_motion("walk", "legs22")
+    adr = {
+        j: legs22.model.jnt_qposadr[mujoco.mj_name2id(legs22.model, mujoco.mjtObj.mjOBJ_JOINT, j)]
+        for j in ("knee_angle_r", "knee_angle_l")
+    }
+    flexion = {j: -np.rad2deg(walk.qpos[:, a]) for j, a in adr.items()}  # legs22 knees flex negative: OpenSim positive
+    t = np.arange(walk.num_frames) / walk.fps
+    rows = "".join(
+        f"{t[i]:.5f}\t{-flexion['knee_angle_r'][i]:.6f}\t{-flexion['knee_angle_l'][i]:.6f}\n" for i in range(len(t))
+    )
+    path = tmp_path / "gait2392_ik.mot"
+    path.write_text(f"Coordinates\nversion=1\ninDegrees=yes\nendheader\ntime\tknee_angle_r\tknee_angle_l\n{rows}")
+    with pytest.warns(UserWarning, match="knee flexion is negative"):
+        m = load_opensim(path, legs22)
+    for a in adr.values():
+        np.testing.assert_allclose(m.qpos[:, a], walk.qpos[:, a], atol=1e-6)
+    assert m.metadata["conventions"]["knee_flexion"].startswith("negative (detected")
+    assert joint_limit_violation_rate(legs22.model, m.qpos, 1e-3) == 0.0
+    stated = load_opensim(path, legs22, knee_flexion="positive")  # the user's word wins
+    assert joint_limit_violation_rate(legs22.model, stated.qpos, 1e-3) > 0.5  # hyperextended, as stated
 
 
 def test_a_duplicate_c3d_label_leaves_the_other_markers_usable(tmp_path):

@@ -61,6 +61,9 @@ class SourceOptions:
     """Frame rate for files that do not state one (CSV without a time column)."""
     angle_unit: str = "deg"
     """Angle unit of CSV joint-angle tables."""
+    knee_flexion: str = "auto"
+    """Sign of knee flexion in .mot/.sto tables: 'positive' (Rajagopal, MyoSuite), 'negative'
+    (gait2392 family, OpenSim tutorial data) or 'auto' (read from the data)."""
     strict_columns: bool | None = None
     """Fail on table columns the body has no joint for. Default: CSV fails (likely a typo),
     .mot/.sto drop and record them (OpenSim results list the subject model's every coordinate)."""
@@ -177,7 +180,7 @@ class ClipConverter:
             warnings.simplefilter("ignore")  # dropped columns are recorded in the metadata
             strict = {} if opts.strict_columns is None else {"strict": opts.strict_columns}
             if suffix in (".mot", ".sto"):
-                motion = joint_angles.load_opensim(path, self.body, opts.fps, **strict)
+                motion = joint_angles.load_opensim(path, self.body, opts.fps, knee_flexion=opts.knee_flexion, **strict)
             elif suffix == ".csv":
                 motion = joint_angles.load_angle_csv(path, self.body, opts.angle_unit, opts.fps, **strict)
             else:

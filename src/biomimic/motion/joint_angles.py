@@ -154,11 +154,14 @@ def table_to_motion(
     fps: float | None = None,
     strict: bool = True,
     source_format: str = "csv",
+    knee_flexion: str = "auto",
 ) -> Motion:
     """Map coordinate columns onto `body`'s joints. Columns the body lacks are an error when
-    `strict` (a typo must not vanish); otherwise they are dropped, warned about and recorded."""
+    `strict` (a typo must not vanish); otherwise they are dropped, warned about and recorded.
+    `knee_flexion`: the source's sign of knee flexion (`KNEE_FLEXION`)."""
     model = body.model
     rate = _frame_rate(table, path, fps)
+    knee_sign, knee_note = knee_flexion_sign(table, in_degrees, knee_flexion, path)
     T = len(next(iter(table.values())))
     qpos = np.tile(model.qpos0, (T, 1))
     signs = body.info.opensim_signs
@@ -171,9 +174,8 @@ def table_to_motion(
             unknown.append(name)
             continue
         hinge = model.jnt_type[jid] == mujoco.mjtJoint.mjJNT_HINGE
-        qpos[:, model.jnt_qposadr[jid]] = signs.get(name, 1.0) * (
-            np.deg2rad(values) if hinge and in_degrees else values
-        )
+        sign = signs.get(name, 1.0) * (knee_sign if name in KNEE_COLUMNS else 1.0)
+        qpos[:, model.jnt_qposadr[jid]] = sign * (np.deg2rad(values) if hinge and in_degrees else values)
         used.append(name)
     if body.free_root:
         pelvis = [c for c in PELVIS_ROTATIONS + PELVIS_TRANSLATIONS if c in table]
@@ -199,15 +201,47 @@ def table_to_motion(
         warnings.warn(msg + "; dropped", stacklevel=2)
     apply_joint_equalities(model, qpos)
     metadata = {"format": source_format, "source": str(path), "mapped_columns": used, "dropped_columns": unknown}
+    if knee_note:
+        metadata["conventions"] = {"knee_flexion": knee_note}
     return Motion.from_poses(body, qpos, rate, metadata)
 
 
+KNEE_COLUMNS = ("knee_angle_r", "knee_angle_l")
+KNEE_FLEXION = ("auto", "positive", "negative")
+"""How a source signs knee flexion: OpenSim's Rajagopal and MyoSuite models positive (BioMimic's
+convention for tables), the gait2392 / gait2354 / gait10dof18musc family and OpenSim's tutorial
+data negative; 'auto' reads it from the data (a knee flexed negative through most of a clip)."""
+
+
+def knee_flexion_sign(table: dict, in_degrees: bool, stated: str, path: Path) -> tuple[float, str]:
+    """(factor onto BioMimic's positive-flexion convention, note for the metadata or '')."""
+    if stated not in KNEE_FLEXION:
+        raise MotionFormatError(f"knee flexion must be one of {KNEE_FLEXION}, got {stated!r}")
+    knees = [np.asarray(table[c], dtype=float) for c in KNEE_COLUMNS if c in table]
+    if not knees:
+        return 1.0, ""
+    if stated != "auto":
+        return (-1.0 if stated == "negative" else 1.0), f"{stated} (stated)"
+    degrees = np.concatenate(knees) * (1.0 if in_degrees else 180.0 / np.pi)
+    # Flexed negative most of the time and never far past straight: the gait2392 family's sign.
+    if np.median(degrees) < -2.0 and degrees.max() < 15.0:
+        warnings.warn(
+            f"{path}: knee flexion is negative in this file (the gait2392 family's convention); "
+            "flipped to positive (--source.knee-flexion states it)",
+            stacklevel=3,
+        )
+        return -1.0, "negative (detected from the data), flipped"
+    return 1.0, "positive (detected from the data)"
+
+
 @guarded_loader
-def load_opensim(path: str | os.PathLike, body: Body, fps: float | None = None, strict: bool = False) -> Motion:
+def load_opensim(
+    path: str | os.PathLike, body: Body, fps: float | None = None, strict: bool = False, knee_flexion: str = "auto"
+) -> Motion:
     """An OpenSim `.mot`/`.sto` coordinates file. Not strict by default: IK results name every
     coordinate of the subject's full model, and a leg body simply has fewer."""
     table, in_degrees = read_opensim_table(path)
-    return table_to_motion(table, body, in_degrees, Path(path), fps, strict, "opensim")
+    return table_to_motion(table, body, in_degrees, Path(path), fps, strict, "opensim", knee_flexion)
 
 
 @guarded_loader
