@@ -151,3 +151,17 @@ def test_a_source_read_with_the_wrong_up_axis_is_flagged_with_a_hint(tmp_path):
     assert wrong["upright"] < 0.3 and wrong["flagged"]
     assert any("--source.up-axis" in r for r in wrong["reasons"])
     assert right["upright"] > 0.9 and not any("upright" in r for r in right["reasons"])
+
+
+def test_a_site_map_that_does_not_fit_points_at_the_option(tmp_path):
+    """Issue 16, item 9: a marker set the default map does not fit names the missing point and
+    the option that fixes it."""
+    from biomimic.motion.retarget import map_to_sites
+    from biomimic.motion.site_maps import BVH
+
+    body = load_body("legs22")
+    names = ["pelvis_center", "RHip", "RKnee", "RAnkle", "RToe"]  # a 3ds Max-like naming
+    markers = MarkerSet(100.0, names, np.zeros((3, len(names), 3)), source="max.bvh")
+    legs = {k: v for k, v in BVH.items() if k in ("pelvis", "hip_r", "knee_r", "ankle_r", "toe_r")}
+    with pytest.raises(MotionFormatError, match=r"no point named 'Hips'.*--source.site-map FILE.json"):
+        map_to_sites(markers, body, legs)

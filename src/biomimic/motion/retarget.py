@@ -113,7 +113,16 @@ def map_to_sites(markers: MarkerSet, body: Body, site_map: SiteMap) -> MarkerSet
         raise MotionFormatError(
             f"only {len(groups)} of {body.info.name!r}'s mimic sites are mapped; IK needs at least 3"
         )
-    return markers.combine(groups)
+    try:
+        return markers.combine(groups)
+    except MotionFormatError as exc:
+        if "no point named" not in str(exc):
+            raise
+        raise MotionFormatError(
+            f"{exc}. The site map does not fit this file's point names: give one that does with "
+            "--source.site-map FILE.json ({site: [point names]}; docs/retargeting.md, "
+            "'Which source point drives which site')"
+        ) from None
 
 
 def resample_markers(markers: MarkerSet, fps: float) -> MarkerSet:
