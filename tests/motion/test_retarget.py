@@ -23,7 +23,7 @@ def test_round_trip_of_a_body_motion(name):
     skate fix, which would rightly change that, is off here; the walk test below keeps it on."""
     body = load_body(name)
     seconds = 0.5 if name == "myofullbody" else 1.0
-    fps = 1.0 / (body.control_substeps * body.model.opt.timestep)  # the body's control rate: 100 Hz, 30 Hz PD
+    fps = body.control_hz  # 100 Hz muscles, 30 Hz PD
     motion = random_motion(body, seconds=seconds, fps=fps, seed=3)
     out = Retargeter(body, RetargetConfig(fix_skate=False)).retarget(site_markers(body, motion))
     q = out.metadata["quality"]

@@ -163,6 +163,11 @@ class Body:
         self.entity = EntityIndex.of(m, self.name, "", self.info).in_simulator(0, 0)  # the scene's one entity
 
     @property
+    def control_hz(self) -> float:
+        """Control steps per second (100 for the muscle bodies, 30 for the PD humanoid)."""
+        return 1.0 / (self.control_substeps * self.model.opt.timestep)
+
+    @property
     def joint_names(self) -> list[str]:
         return [self.model.joint(j).name for j in range(self.model.njnt)]
 

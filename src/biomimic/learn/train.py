@@ -270,8 +270,8 @@ class Trainer:
 
     def _metrics(self, stats, losses, rollouts, steps, collect_s, total_s) -> dict:
         T = self.cfg.ppo.rollout_steps
-        done = torch.cat([e.done for e in stats["episodes"]])
-        ended = {k: torch.cat([getattr(e, k) for e in stats["episodes"]])[done].float() for k in Episodes.FIELDS}
+        per_step = [e.ended() for e in stats["episodes"]]  # read back here, at the log, not in the step
+        ended = {k: torch.cat([e[k] for e in per_step]).float() for k in Episodes.FIELDS}
         mean = lambda x: float(x.mean()) if len(x) else float("nan")  # noqa: E731
         first = self.task.agents[0]
         row = {

@@ -54,7 +54,7 @@ def mapped_sites(markers: MarkerSet, body_name: str, site_map: SiteMap | None) -
     body = load_body(body_name)
     sites = map_to_sites(markers, body, site_map) if site_map is not None else markers
     sites = sites.combine({n: [n] for n, _ in body.info.mimic_sites if n in sites.names})  # the body's order
-    return resample_markers(sites, 1.0 / (body.control_substeps * body.model.opt.timestep))
+    return resample_markers(sites, body.control_hz)
 
 
 def pair_quality(pair: PairMotion, source_roots: dict[str, np.ndarray] | None = None, boxes=None) -> dict:
@@ -147,7 +147,4 @@ def retarget_pair_files(
         people[role] = (markers, body_name, site_map_for(markers, site_names, fmt, opts))
     mapped = {role: mapped_sites(*person) for role, person in people.items()}
     names, flags = source_hand_contacts(mapped, contact_distance)
-    pair, _ = retarget_pair(people, cfg=cfg)  # checks that the two are on one clock
-    if names:
-        pair = PairMotion(pair.motions, names, flags, pair.metadata)
-    return pair, pair_quality(pair, {role: m.positions[:, 0] for role, m in mapped.items()})
+    return retarget_pair(people, names, flags if names else None, cfg)  # checks that the two share a clock

@@ -175,7 +175,7 @@ class Retargeter:
         self.posture = mink.PostureTask(ik_model, cost=self.cfg.posture_cost)
         self.posture.set_target(ik_model.qpos0)
         self.damping = mink.DampingTask(ik_model, cost=self.cfg.smoothing_cost)
-        self.fps = self.cfg.fps or 1.0 / (body.model.opt.timestep * body.control_substeps)
+        self.fps = self.cfg.fps or body.control_hz
         self.forward_axis = np.asarray(body.info.forward_axis, dtype=np.float64)
 
     # --- IK ------------------------------------------------------------------------------
