@@ -16,6 +16,7 @@ from biomimic.learn.train import TrainConfig
 from biomimic.motion.ablation import AblationConfig
 from biomimic.motion.benchmark import RetargetBenchConfig
 from biomimic.motion.dataset import DatasetConfig, SourceOptions
+from biomimic.studies.assist.cli import AssistAblation, AssistTrainConfig
 from biomimic.studies.gait.cli import Demo, Gait, GaitStudy, TrainGait
 
 
@@ -43,6 +44,15 @@ class Train:
 
 
 @dataclass
+class TrainAssist(Train):
+    """Train a supporter and an impaired recipient together on a pair motion (default: the
+    generated help-up with its seat): two policy groups on shared steps; --init-from a
+    single-person tracking run starts both from that prior."""
+
+    config: Annotated[AssistTrainConfig, tyro.conf.arg(name="")] = field(default_factory=AssistTrainConfig)
+
+
+@dataclass
 class Eval:
     """Evaluate a run's policy deterministically; print and write eval.json in the run folder
     (for a shipped policy: eval-NAME.json in the working folder)."""
@@ -50,20 +60,34 @@ class Eval:
     run: tyro.conf.Positional[str]
     """A run folder or a shipped policy's name."""
     num_envs: int = 16
+    """Episodes, one per environment."""
     episode_steps: int = 500
-    """Control steps per evaluation episode (100 per second)."""
+    """Control steps per evaluation episode (100 per second for the muscle bodies); a pair run
+    plays its whole clip."""
     seed: int = 1234
     checkpoint: str = "latest.pt"
     out: Path | None = None
 
+    pair_conditions: bool = True
+    """A pair run: also evaluate under unseen recipient dynamics and the baselines."""
+
     def execute(self) -> None:
         from biomimic.analysis.evaluate import evaluate, write_eval
+        from biomimic.learn.train import load_run_config
         from biomimic.runs import run_and_output
+        from biomimic.tasks.recipes import AssistConfig
 
         run, out = run_and_output(self.run, self.out, "eval.json")
-        result = evaluate(run, self.num_envs, self.episode_steps, self.seed, self.checkpoint)
+        if isinstance(load_run_config(run).task, AssistConfig):  # a pair: one episode per environment, whole clip
+            from biomimic.analysis.assist_eval import evaluate_pair, table
+
+            c = self.pair_conditions
+            result = evaluate_pair(run, self.num_envs, self.seed, self.checkpoint, robustness=c, baselines=c)
+            print(table(result))
+        else:
+            result = evaluate(run, self.num_envs, self.episode_steps, self.seed, self.checkpoint)
+            print(json.dumps(result, indent=2))
         path = write_eval(result, out)
-        print(json.dumps(result, indent=2))
         print(f"written: {path}")
 
 
@@ -363,6 +387,7 @@ class RetargetAblation:
 COMMANDS = {
     "train": Train,
     "train-gait": TrainGait,
+    "train-assist": TrainAssist,
     "eval": Eval,
     "render": Render,
     "plot": Plot,
@@ -380,6 +405,7 @@ COMMANDS = {
     "make-help-up": MakeHelpUp,
     "make-clips": MakeClips,
     "retarget-ablation": RetargetAblation,
+    "assist-ablation": AssistAblation,
 }
 
 

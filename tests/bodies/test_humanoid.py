@@ -22,7 +22,7 @@ from biomimic.bodies.registry import body_info
 from biomimic.bodies.scene import compile_spec
 from biomimic.errors import ConfigError
 from biomimic.sim import MujocoCPUSimulator
-from biomimic.sim.base import ActuatorScales
+from biomimic.sim.base import DynamicsScales
 
 
 def _joint_pos(model, data, body):
@@ -115,7 +115,7 @@ def _elbow_sim(num_envs=1, scales=None):
     model.opt.gravity[:] = 0.0  # the arm alone against its PD, not against its weight
     sim = MujocoCPUSimulator(model, num_envs, body.control_substeps, body.mimic_site_ids, nthread=1)
     if scales is not None:
-        sim.set_actuator_scales(scales)
+        sim.set_dynamics_scales(scales)
     return model, sim
 
 
@@ -166,7 +166,7 @@ def test_torque_caps_and_per_environment_scaling():
     nu = 69
     gain, force = np.ones((3, nu)), np.ones((3, nu))
     gain[1], force[2] = 0.5, 0.5
-    model, sim = _elbow_sim(3, ActuatorScales(gain, force))
+    model, sim = _elbow_sim(3, DynamicsScales(gain, force))
     shoulder, wrist = model.actuator("l_shoulder_x").id, model.actuator("l_wrist_x").id
     sim._ctrl[:, shoulder] = 1.5
     sim._ctrl[:, wrist] = 0.05
@@ -176,7 +176,7 @@ def test_torque_caps_and_per_environment_scaling():
     np.testing.assert_allclose(applied[:, shoulder], [cap, cap, 0.5 * cap], rtol=1e-9)
     np.testing.assert_allclose(applied[:, wrist], [kp * 0.05, 0.5 * kp * 0.05, kp * 0.05], rtol=1e-9)
     with pytest.raises(ValueError, match="positive"):
-        sim.set_actuator_scales(ActuatorScales(-gain, force))
+        sim.set_dynamics_scales(DynamicsScales(-gain, force))
 
 
 def test_standing_on_its_own_pd_for_a_second():

@@ -117,6 +117,8 @@ def test_site_velocity_matches_mujoco(backend, legs22, walk):
         mujoco.mj_objectVelocity(legs22.model, data, mujoco.mjtObj.mjOBJ_SITE, int(site), vel, 0)
         np.testing.assert_allclose(state.site_vel[1, k].numpy(), vel[3:], atol=1e-3)
         np.testing.assert_allclose(state.site_pos[1, k].numpy(), data.site_xpos[site], atol=1e-5)
+        root = legs22.model.body_rootid[legs22.model.site_bodyid[site]]
+        np.testing.assert_allclose(state.tree_com[1, k].numpy(), data.subtree_com[root], atol=1e-5)
     assert state.site_vel.norm(dim=-1).max() > 0.5  # the walk moves
 
 

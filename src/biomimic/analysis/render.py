@@ -7,6 +7,7 @@ from pathlib import Path
 import imageio.v2 as imageio
 import mujoco
 import numpy as np
+import torch
 
 from biomimic.analysis.playback import play
 from biomimic.analysis.policy import load_policy
@@ -31,7 +32,7 @@ def render(
     control_hz = body_info(load_run_config(Path(run_dir)).task.body).control_hz  # 100 Hz muscles, 30 Hz PD
     steps = int(round(seconds * control_hz))
     _, task, policies = load_policy(Path(run_dir), 1, steps, seed, checkpoint)
-    model = task.body.model
+    model = task.model
     try:
         renderer = mujoco.Renderer(model, height, width)
     except mujoco.FatalError as err:
@@ -43,6 +44,9 @@ def render(
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
     camera.distance, camera.azimuth, camera.elevation = 4.5, 60.0, -15.0
     option, perturb = mujoco.MjvOption(), mujoco.MjvPerturb()
+    if len(task.agents) > 1:  # people in contact: draw the contact forces between them
+        option.flags[mujoco.mjtVisFlag.mjVIS_CONTACTFORCE] = True
+        model.vis.map.force = 0.002  # m of arrow per N
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     every = max(1, int(round(1.0 / task.dt / fps)))
@@ -50,7 +54,8 @@ def render(
     with imageio.get_writer(
         out, fps=round(1.0 / task.dt / every), codec="libx264", quality=7, macro_block_size=8
     ) as writer:
-        obs = task.reset()
+        # A pair plays its clip from the start (the help-up from seated); one body from a seeded phase.
+        obs = task.reset(torch.zeros(1, dtype=torch.long)) if len(task.agents) > 1 else task.reset()
         writer.append_data(draw())
         for step in play(task, policies, obs, steps - 1, progress, "render"):
             if (step.index + 1) % every == 0:
@@ -60,19 +65,20 @@ def render(
 
 
 def _frame(task, renderer, sim_data, ref_data, camera, option, perturb, ghost_offset: float) -> np.ndarray:
-    """One image: the simulated body, drawn from the simulator's batched state (any backend),
-    and the reference beside it as a ghost."""
-    model = task.body.model
+    """One image: the simulated bodies, drawn from the simulator's batched state (any backend),
+    and the reference beside them as ghosts."""
+    model = task.model
     state = task.sim.state()
     sim_data.qpos[:] = state.qpos[0].double().numpy()
     if model.na:
         sim_data.act[:] = state.act[0].double().numpy()  # muscles are coloured by activation
     mujoco.mj_forward(model, sim_data)
     ref_data.qpos[:] = task.reference_qpos()[0].numpy()
-    if task.free_root:
-        r = task.entity.root_q
+    for r in task.root_qpos:
         ref_data.qpos[r + 1] += ghost_offset
-        camera.lookat[:] = sim_data.qpos[r : r + 3] + np.array([0.0, ghost_offset / 2, -0.2])
+    if task.root_qpos:
+        roots = np.mean([sim_data.qpos[r : r + 3] for r in task.root_qpos], axis=0)
+        camera.lookat[:] = roots + np.array([0.0, ghost_offset / 2, -0.2])
     mujoco.mj_kinematics(model, ref_data)
     renderer.update_scene(sim_data, camera=camera)
     scene = renderer.scene

@@ -15,7 +15,7 @@ collars, shoulders, elbows, wrists, hands), a free root and three hinges (x forw
 z up) at every other joint: 69 DoF. A T-pose at qpos0 facing +x. Each hinge has a position
 actuator (PD at every physics step, `gain * (target - q) - gain * damping_ratio * qdot`, the
 torque capped per joint group), so an impaired person is a scaling of gains and torque limits
-(`sim.base.ActuatorScales`), not another model. Choices the tables leave open (how the foot,
+(`sim.base.DynamicsScales`), not another model. Choices the tables leave open (how the foot,
 hand, trunk and head-neck masses split over SMPL's finer bodies, joint ranges, gains) are named
 constants below.
 """

@@ -35,15 +35,16 @@ class PolicyGroup:
         }
 
 
-def saved_groups(state: dict, agents: tuple[str, ...]) -> dict[str, dict]:
+def saved_groups(state: dict, agents: tuple[str, ...], share_one: bool = False) -> dict[str, dict]:
     """Each agent's saved policy (`ppo`, `obs_layout` or `obs_dim`, `act_dim`) in a checkpoint.
     A checkpoint of one policy (older, or of a one-agent run) fits a one-agent task whatever its
-    agent is called."""
+    agent is called; with `share_one`, it starts every agent of a task (AssistMimic's supporter
+    and recipient both from one single-person tracking prior)."""
     groups = state.get("groups")
     if groups is None:
         groups = {"": {k: state[k] for k in ("ppo", "obs_layout", "obs_dim", "act_dim") if k in state}}
-    if len(groups) == 1 and len(agents) == 1:
-        return {agents[0]: next(iter(groups.values()))}
+    if len(groups) == 1 and (len(agents) == 1 or share_one):
+        return {agent: next(iter(groups.values())) for agent in agents}
     missing = [a for a in agents if a not in groups]
     if missing:
         raise CheckpointError(f"the checkpoint has policies for {sorted(groups)}, not for the agents {missing}")

@@ -30,6 +30,7 @@ from biomimic.sim.threads import torch_threads
 from biomimic.tasks.config import ImitationConfig
 from biomimic.tasks.interface import Episodes, VecTask
 from biomimic.tasks.observations import checkpoint_layout, column_map
+from biomimic.tasks.recipes import recipe_config
 from biomimic.tasks.registry import make_task
 
 
@@ -120,7 +121,7 @@ class Trainer:
         run = runs.resolve_run(run)
         start = runs.load_checkpoint(run)
         out = {}
-        for agent, saved in saved_groups(start, self.task.agents).items():
+        for agent, saved in saved_groups(start, self.task.agents, share_one=True).items():
             group = self.groups[agent]
             if saved["act_dim"] != group.act_dim:
                 got, want = saved["act_dim"], group.act_dim
@@ -335,6 +336,7 @@ def _say(message: str) -> None:
 def train(cfg: TrainConfig) -> Path:
     """A new run. A folder that holds a complete checkpoint is refused (resume it instead); one
     killed before its first checkpoint is started over."""
+    cfg = dataclasses.replace(cfg, task=recipe_config(cfg.task))  # what config.json records: the recipe's own class
     check_train_config(cfg)
     if cfg.init_from:  # a bad starting policy fails before a folder is made or a task built
         runs.load_checkpoint(runs.resolve_run(cfg.init_from))

@@ -23,6 +23,7 @@ class SimState:
     site_pos: torch.Tensor  # (N, S, 3) tracked (mimic) sites, world frame
     site_mat: torch.Tensor  # (N, S, 3, 3)
     site_vel: torch.Tensor  # (N, S, 3) linear velocity of the tracked sites, world frame
+    tree_com: torch.Tensor  # (N, S, 3) centre of mass of the kinematic tree each tracked site is on (world)
     sensordata: torch.Tensor  # (N, nsensordata): touch sensors etc.
     foot_force: torch.Tensor  # (N, F) normal contact force on each foot touch sensor (N)
     muscle_length: torch.Tensor  # (N, nu)
@@ -40,6 +41,7 @@ class SimState:
             site_pos=self.site_pos[:, index.site_rows],
             site_mat=self.site_mat[:, index.site_rows],
             site_vel=self.site_vel[:, index.site_rows],
+            com=self.tree_com[:, index.site_rows][:, 0],
             foot_force=self.foot_force[:, index.foot_rows],
             muscle_length=self.muscle_length[:, index.actuators],
             muscle_velocity=self.muscle_velocity[:, index.actuators],
@@ -104,6 +106,7 @@ class EntityState(RootViews):
     site_pos: torch.Tensor  # (N, S, 3) its mimic sites
     site_mat: torch.Tensor
     site_vel: torch.Tensor
+    com: torch.Tensor  # (N, 3) its centre of mass (of the tree its root site is on: a free body's whole)
     foot_force: torch.Tensor  # (N, F)
     muscle_length: torch.Tensor
     muscle_velocity: torch.Tensor
@@ -132,13 +135,15 @@ class GroundVariants:
 
 
 @dataclass(frozen=True)
-class ActuatorScales:
-    """Per-environment factors on each actuator, as data (an impaired person is a scaling, not
-    another model): `gain` multiplies a position actuator's stiffness and damping (a muscle's
-    force), `force` its torque cap. Each (N, nu); ones leave the model's own."""
+class DynamicsScales:
+    """Per-environment factors on the model, as data (an impaired or heavier person is a
+    scaling, not another model): `gain` multiplies each position actuator's stiffness and
+    damping (a muscle's force), `force` its torque cap, each (N, nu); `mass`, (N, nbody) or
+    None, each body's mass and inertia. Ones leave the model's own."""
 
     gain: np.ndarray
     force: np.ndarray
+    mass: np.ndarray | None = None
 
 
 class Simulator(Protocol):
@@ -157,8 +162,9 @@ class Simulator(Protocol):
         """The grounds environments can run on instead of the scene's own (terrain heights,
         friction); every environment starts on variant 0."""
 
-    def set_actuator_scales(self, scales: ActuatorScales) -> None:
-        """Scale each environment's actuators from its next step on (see `ActuatorScales`)."""
+    def set_dynamics_scales(self, scales: DynamicsScales) -> None:
+        """Scale each environment's actuators and body masses from its next step on (see
+        `DynamicsScales`)."""
 
     def assign_variants(self, env_mask: torch.Tensor, variant_ids: torch.Tensor) -> None:
         """Run the environments of `env_mask` on their entries of `variant_ids` (N,) from their

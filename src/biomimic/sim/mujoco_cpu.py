@@ -14,7 +14,7 @@ import mujoco.batch
 import numpy as np
 import torch
 
-from biomimic.sim.base import ActuatorScales, GroundVariants, SimState
+from biomimic.sim.base import DynamicsScales, GroundVariants, SimState
 
 
 class MujocoCPUSimulator:
@@ -68,7 +68,7 @@ class MujocoCPUSimulator:
         }
         self.batch.reset()
         self._variants = np.empty(0, dtype=object)  # ground variants (set_ground_variants), if any
-        self._scaled = False  # actuator scales set (set_actuator_scales)
+        self._scaled = False  # dynamics scales set (set_dynamics_scales)
         self._state: SimState | None = None
         self._stale: np.ndarray | None = None  # rows of _state that a reset made out of date
 
@@ -97,7 +97,7 @@ class MujocoCPUSimulator:
         """A copy of the model per variant: copying is cheaper than compiling again, and a copy
         keeps MjData's layout, so one batch can run environments on different grounds."""
         if self._scaled:
-            raise ValueError("ground variants with actuator scales are not supported yet (one model copy per pair)")
+            raise ValueError("ground variants with dynamics scales are not supported yet (one model copy per pair)")
         models = [self._ground_model(variants, k) for k in range(variants.count)]
         self._variants = np.empty(len(models), dtype=object)
         self._variants[:] = list(models)
@@ -117,30 +117,27 @@ class MujocoCPUSimulator:
             out.geom_friction[:, 0] = float(variants.friction[k])
         return out
 
-    def set_actuator_scales(self, scales: ActuatorScales) -> None:
-        """A model copy per environment with its actuators scaled (environments with equal
-        factors share one). Per-environment ground variants and actuator scales do not combine
-        yet: each would need its own copy per pair."""
+    def set_dynamics_scales(self, scales: DynamicsScales) -> None:
+        """A model copy per environment with its actuators and masses scaled (environments with
+        equal factors share one). Per-environment ground variants and dynamics scales do not
+        combine yet: each would need its own copy per pair."""
         if len(self._variants):
-            raise ValueError("actuator scales with ground variants are not supported yet (one model copy per pair)")
+            raise ValueError("dynamics scales with ground variants are not supported yet (one model copy per pair)")
+        m0, n = self.model, self.num_envs
         gain, force = np.asarray(scales.gain, dtype=np.float64), np.asarray(scales.force, dtype=np.float64)
-        shape = (self.num_envs, self.model.nu)
-        if gain.shape != shape or force.shape != shape or not (gain > 0).all() or not (force > 0).all():
-            raise ValueError(
-                f"actuator scales must be positive arrays of shape {shape}, got {gain.shape}, {force.shape}"
-            )
+        mass = np.ones((n, m0.nbody)) if scales.mass is None else np.asarray(scales.mass, dtype=np.float64)
+        shapes = {"gain": ((n, m0.nu), gain), "force": ((n, m0.nu), force), "mass": ((n, m0.nbody), mass)}
+        for name, (shape, a) in shapes.items():
+            if a.shape != shape or not (np.isfinite(a).all() and (a > 0).all()):
+                raise ValueError(f"dynamics scales: {name} must be positive and finite, shape {shape}, got {a.shape}")
         models: dict[bytes, mujoco.MjModel] = {}
         env_models = []
-        for g, f in zip(gain, force, strict=True):
-            key = g.tobytes() + f.tobytes()
+        for g, f, w in zip(gain, force, mass, strict=True):
+            key = g.tobytes() + f.tobytes() + w.tobytes()
             if key not in models:
-                m = copy.copy(self.model)
-                m.actuator_gainprm[:, 0] *= g
-                m.actuator_biasprm[:, 1:3] *= g[:, None]  # a position actuator's -kp, -kv
-                m.actuator_forcerange *= f[:, None]
-                models[key] = m
+                models[key] = _scaled_model(m0, g, f, w)
             env_models.append(models[key])
-        self._env_models = np.empty(self.num_envs, dtype=object)
+        self._env_models = np.empty(n, dtype=object)
         self._env_models[:] = env_models
         self._scaled = True
         self.batch.set_models(env_models)
@@ -185,6 +182,7 @@ class MujocoCPUSimulator:
             site_pos=site_pos,
             site_mat=body_mat @ self._site_local_mat,
             site_vel=site_vel,
+            tree_com=com,
             sensordata=sensordata,
             foot_force=sensordata[:, self._foot_adr],
             muscle_length=self._t(o["actuator_length"][rows]),
@@ -208,6 +206,20 @@ class MujocoCPUSimulator:
             self._state = SimState(**updated)
         self._stale = None
         return self._state
+
+
+def _scaled_model(model: mujoco.MjModel, gain: np.ndarray, force: np.ndarray, mass: np.ndarray) -> mujoco.MjModel:
+    """A copy of `model` with scaled actuators and bodies; its derived constants (subtree
+    masses, inverse inertias the solver's softness reads) recomputed for the new masses."""
+    m = copy.copy(model)
+    m.actuator_gainprm[:, 0] *= gain
+    m.actuator_biasprm[:, 1:3] *= gain[:, None]  # a position actuator's -kp, -kv
+    m.actuator_forcerange *= force[:, None]
+    if not np.all(mass == 1.0):
+        m.body_mass[:] *= mass
+        m.body_inertia[:] *= mass[:, None]
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+    return m
 
 
 def _rows(env_mask: torch.Tensor, num_envs: int) -> np.ndarray:

@@ -62,6 +62,8 @@ class ImitationTask:
             relative=lambda root_quat, p: root_frame(root_quat, p, self.forward_axis).rel_sites,
         )
         self.entity = self.body.entity  # the one body of this scene, and its one agent
+        self.model = body.model  # the compiled world, as a viewer draws it
+        self.root_qpos = [] if self.entity.root_q is None else [self.entity.root_q]  # each free root's x column
         self.agent = self.entity.name
         self.agents = (self.agent,)
         self.index = BodyIndex(

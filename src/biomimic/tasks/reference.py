@@ -81,12 +81,16 @@ class ReferenceTrajectory:
         self._widths = np.cumsum([self._shapes[f].numel() for f in FIELDS]).tolist()  # columns up to each field
         self._length0, self._cyclic0 = int(lengths[0]), bool(cyclic[0])
 
+    def every_frame(self, fields: tuple[str, ...] = ("qpos",)) -> ReferenceFrame:
+        """`fields` at every frame of every clip, clip after clip."""
+        clip = torch.repeat_interleave(torch.arange(len(self.lengths), device=self.lengths.device), self.lengths)
+        local = torch.arange(len(clip), device=clip.device) - self.first[clip]
+        return self.at(local, clip, fields)
+
     def mean_root_height(self) -> float:
         """Mean root height over every frame of every clip: the standing height that fall
         thresholds are fractions of."""
-        clip = torch.repeat_interleave(torch.arange(len(self.lengths), device=self.lengths.device), self.lengths)
-        local = torch.arange(len(clip), device=clip.device) - self.first[clip]
-        return float(self.at(local, clip, ("qpos",)).root_height.mean())
+        return float(self.every_frame().root_height.mean())
 
     # Single-clip views, for code that tracks one motion.
     @property

@@ -8,16 +8,20 @@ import torch
 
 from biomimic.bodies import load_body
 from biomimic.sim.factory import make_simulator
+from biomimic.tasks.assist import AssistTask, make_assist_task
 from biomimic.tasks.config import ImitationConfig, check_imitation_config, terrain_floor
 from biomimic.tasks.imitation import ImitationTask
-from biomimic.tasks.recipes import recipe_config
+from biomimic.tasks.recipes import AssistConfig, recipe_config
 
 
-def make_task(cfg: ImitationConfig) -> ImitationTask:
+def make_task(cfg: ImitationConfig) -> ImitationTask | AssistTask:
+    """The task a config names: one body tracking its motions, or an assistive pair."""
     cfg = recipe_config(cfg)
     check_imitation_config(cfg)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
+    if isinstance(cfg, AssistConfig):
+        return make_assist_task(cfg)
     body = load_body(cfg.body, terrain_floor(cfg.terrain, cfg.terrain_height, cfg.terrain_seed, cfg.terrain_slope))
     sim = make_simulator(
         cfg.backend,

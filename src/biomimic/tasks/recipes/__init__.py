@@ -12,6 +12,7 @@ import torch
 from biomimic.bodies.entity import EntityIndex
 from biomimic.errors import ConfigError
 from biomimic.tasks.config import ImitationConfig
+from biomimic.tasks.recipes.assist import AssistConfig, assist_recipe
 from biomimic.tasks.recipes.gait import GaitConfig, gait_tracking_recipe, thesis_recipe
 from biomimic.tasks.recipes.tracking import tracking_recipe
 from biomimic.tasks.reference import ReferenceTrajectory
@@ -29,28 +30,38 @@ class RecipeSetup:
     foot_sensors: int
     ref: ReferenceTrajectory
     device: torch.device
+    role: str = ""  # the agent's role in a pair task ('supporter', 'recipient'); '' alone
 
 
 RECIPES: dict[str, Callable[[ImitationConfig, RecipeSetup], Recipe]] = {
     "tracking": tracking_recipe,
     "gait-tracking": gait_tracking_recipe,
     "thesis": thesis_recipe,
+    "assist": assist_recipe,
 }
 
 
 def recipe_config(cfg: ImitationConfig) -> ImitationConfig:
-    """`cfg` as its recipe's config class, that class's defaults for the settings it lacks (a
-    plain `ImitationConfig` naming 'gait-tracking', as `biomimic train --task.recipe` makes)."""
+    """`cfg` as its recipe's config class: a plain `ImitationConfig` naming another class's
+    recipe (as `biomimic train --task.recipe assist` makes) keeps the settings it changed from
+    the plain defaults and takes that class's defaults for the rest (the pair's motion, its
+    thresholds)."""
     if cfg.recipe not in RECIPES:
         raise ConfigError(f"unknown task recipe {cfg.recipe!r}; recipes: {', '.join(RECIPES)}")
     cls = ImitationConfig.config_class({"recipe": cfg.recipe})
     if isinstance(cfg, cls):
         return cfg
-    return cls(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg) if hasattr(cfg, f.name)})
+    plain, own = ImitationConfig(), {f.name for f in dataclasses.fields(cls)}
+    changed = {
+        f.name: getattr(cfg, f.name)
+        for f in dataclasses.fields(cfg)
+        if f.name in own and getattr(cfg, f.name) != getattr(plain, f.name)
+    }
+    return cls(**changed)
 
 
 def build_recipe(cfg: ImitationConfig, setup: RecipeSetup) -> Recipe:
     return RECIPES[cfg.recipe](recipe_config(cfg), setup)
 
 
-__all__ = ["RECIPES", "GaitConfig", "RecipeSetup", "build_recipe", "recipe_config"]
+__all__ = ["RECIPES", "AssistConfig", "GaitConfig", "RecipeSetup", "build_recipe", "recipe_config"]

@@ -1,0 +1,1 @@
+"""The assistive-pair study (AssistMimic): ablations, the demo."""

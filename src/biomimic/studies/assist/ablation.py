@@ -1,0 +1,93 @@
+"""AssistMimic's ablations as one command: the full method and four runs each without one of its
+parts (prior initialization, the contact term, dynamic retargeting, reward sharing), trained
+with the same budget and evaluated with the same table (`analysis/assist_eval.py`); the full
+method's row set also holds the robustness conditions and the baselines.
+
+Each arm is a run folder under `<out>/runs/`; a killed study resumes each arm from its last
+checkpoint, and an arm already trained to the budget is only evaluated."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from biomimic import runs
+from biomimic.atomic import write_atomic
+from biomimic.errors import ConfigError
+from biomimic.learn.ppo import PPOConfig
+from biomimic.learn.train import TrainConfig, resume, train
+from biomimic.tasks.recipes import AssistConfig
+
+ARMS = ("full", "no-prior", "no-contact", "no-retarget", "no-sharing")
+
+
+def arm_task(arm: str, task: AssistConfig) -> AssistConfig:
+    """The task of one arm: the full method's with one part taken out."""
+    if arm == "no-contact":  # the hands track their references everywhere
+        return dataclasses.replace(task, contact=dataclasses.replace(task.contact, gate=0.0))
+    if arm == "no-retarget":
+        return dataclasses.replace(task, retarget_gate=0.0)
+    if arm == "no-sharing":
+        return dataclasses.replace(task, reward_share=0.0)
+    return task
+
+
+@dataclass
+class AblationConfig:
+    prior: str = ""
+    """The single-person tracking run (or shipped policy) both agents start from; every arm but
+    'no-prior' needs it."""
+    out: Path = Path("assist-ablation")
+    arms: tuple[str, ...] = ARMS
+    total_steps: int = 2_000_000
+    """Environment steps per arm."""
+    task: AssistConfig = field(default_factory=AssistConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    episodes: int = 100
+    """Evaluation episodes per condition."""
+    progress: bool = True
+
+
+def _train_arm(cfg: AblationConfig, arm: str) -> Path:
+    run_dir = cfg.out / "runs" / arm
+    ppo = dataclasses.replace(cfg.ppo, total_steps=cfg.total_steps)
+    if runs.has_checkpoint(run_dir):
+        state = runs.newest_checkpoint(run_dir)
+        if state is not None and state["global_step"] >= cfg.total_steps:
+            return run_dir
+        return resume(run_dir, cfg.total_steps)
+    train_cfg = TrainConfig(
+        task=arm_task(arm, cfg.task), ppo=ppo, runs_dir=str(cfg.out / "runs"), run_name=arm,
+        init_from="" if arm == "no-prior" else cfg.prior, progress=cfg.progress,
+    )  # fmt: skip
+    return train(train_cfg)
+
+
+def run_ablation(cfg: AblationConfig) -> dict:
+    from biomimic.analysis.assist_eval import evaluate_pair
+
+    unknown = [a for a in cfg.arms if a not in ARMS]
+    if unknown:
+        raise ConfigError(f"unknown ablation arms {unknown}; arms: {', '.join(ARMS)}")
+    if not cfg.prior and any(a != "no-prior" for a in cfg.arms):
+        raise ConfigError("--prior names the single-person tracking run the agents start from")
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    result = {"total_steps": cfg.total_steps, "prior": cfg.prior, "arms": {}}
+    for arm in cfg.arms:
+        run_dir = _train_arm(cfg, arm)
+        full = arm == "full"
+        result["arms"][arm] = evaluate_pair(run_dir, cfg.episodes, robustness=full, baselines=full)
+        write_atomic(cfg.out / "ablation.json", json.dumps(result, indent=2))  # each arm as soon as it is in
+    write_atomic(cfg.out / "ablation.md", format_ablation(result))
+    return result
+
+
+def format_ablation(result: dict) -> str:
+    from biomimic.analysis.assist_eval import table
+
+    lines = [f"# AssistMimic ablation ({result['total_steps']:,} steps per arm)", ""]
+    for arm, evaluation in result["arms"].items():
+        lines += [f"## {arm}", "", table(evaluation), ""]
+    return "\n".join(lines)

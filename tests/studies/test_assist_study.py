@@ -1,0 +1,74 @@
+"""The pair evaluation and the ablation command on tiny runs: every condition and baseline in
+the table, the baselines doing what they say, ablation arms trained once and resumed."""
+
+import json
+
+import pytest
+
+from biomimic.analysis.assist_eval import conditions, evaluate_pair
+from biomimic.learn.ppo import PPOConfig
+from biomimic.learn.train import TrainConfig, train
+from biomimic.studies.assist.ablation import AblationConfig, arm_task, run_ablation
+from biomimic.tasks import ImitationConfig
+from biomimic.tasks.impairment import PUBLIC
+from biomimic.tasks.recipes import AssistConfig
+
+TINY = PPOConfig(total_steps=32, rollout_steps=8, width=16, blocks=1)
+
+
+@pytest.fixture(scope="module")
+def prior(tmp_path_factory):
+    root = tmp_path_factory.mktemp("prior")
+    cfg = TrainConfig(task=ImitationConfig(body="humanoid", num_envs=4, nthread=1), runs_dir=str(root),
+                      run_name="prior", ppo=TINY, progress=False)  # fmt: skip
+    return train(cfg)
+
+
+def test_robustness_conditions_scale_the_trained_impairment():
+    rows = conditions(PUBLIC)
+    assert rows["recipient mass x1.5"]["impairment"].mass == pytest.approx(0.7 * 1.5)
+    weaker = rows["recipient gains x0.5"]["impairment"]
+    assert weaker.for_group(weaker.gain, "knees", 1.0) == pytest.approx(0.25)
+    assert weaker.for_group(weaker.gain, "shoulders", 1.0) == pytest.approx(0.5)
+    hips = rows["recipient hip torque x0.5"]["impairment"]
+    assert hips.for_group(hips.torque_limit, "hips", 0) == pytest.approx(40.0)
+    assert hips.for_group(hips.torque_limit, "knees", 0) == pytest.approx(80.0)
+    assert {"replayed recipient", "passive recipient", "passive supporter"} <= set(rows)
+
+
+def test_ablation_arms_train_once_and_the_table_holds_every_condition(tmp_path, prior):
+    cfg = AblationConfig(prior=str(prior), out=tmp_path / "ab", arms=("full", "no-prior"), total_steps=32,
+                         task=AssistConfig(num_envs=4, nthread=1), ppo=TINY, episodes=2, progress=False)  # fmt: skip
+    result = run_ablation(cfg)
+    full = result["arms"]["full"]["conditions"]
+    assert len(full) == 8 and list(result["arms"]["no-prior"]["conditions"]) == ["trained dynamics"]
+    assert (
+        full["passive recipient"]["recipient_peak_torque_nm"]
+        < 0.01
+        < full["trained dynamics"]["recipient_peak_torque_nm"]
+    )
+    # The replayed recipient is its reference: no tracking error of its own (to float precision).
+    assert full["replayed recipient"]["recipient_mpjpe_mm"] < 1.0 < full["trained dynamics"]["recipient_mpjpe_mm"]
+    assert json.loads((tmp_path / "ab" / "ablation.json").read_text())["arms"].keys() == {"full", "no-prior"}
+    assert "no-prior" in (tmp_path / "ab" / "ablation.md").read_text()
+    checkpoint = tmp_path / "ab" / "runs" / "full" / "checkpoints" / "latest.pt"
+    stamp = checkpoint.stat().st_mtime_ns
+    run_ablation(AblationConfig(**{**vars(cfg), "arms": ("full",)}))
+    assert checkpoint.stat().st_mtime_ns == stamp  # trained to the budget already: only evaluated
+
+
+def test_each_arm_takes_one_part_out():
+    task = AssistConfig()
+    assert arm_task("no-contact", task).contact.gate == 0 and task.contact.gate == 0.4
+    assert arm_task("no-retarget", task).retarget_gate == 0
+    assert arm_task("no-sharing", task).reward_share == 0
+    assert arm_task("full", task) == task and arm_task("no-prior", task) == task
+
+
+def test_evaluate_pair_plays_the_whole_clip(prior, tmp_path):
+    cfg = TrainConfig(task=AssistConfig(num_envs=4, nthread=1), runs_dir=str(tmp_path), run_name="pair", ppo=TINY,
+                      progress=False, init_from=str(prior))  # fmt: skip
+    result = evaluate_pair(train(cfg), episodes=2, robustness=False, baselines=False)
+    row = result["conditions"]["trained dynamics"]
+    assert row["clip_steps"] == 174 and 0 < row["episode_length_mean"] <= 174
+    assert 0 <= row["success_rate"] <= 1 and row["mpjpe_mm"] > 0
