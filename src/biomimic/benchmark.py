@@ -20,14 +20,17 @@ from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig, Trainer
 from biomimic.motion.library import BUNDLED
 from biomimic.sim.threads import torch_threads
+from biomimic.tasks.assist import load_pairs, pair_scene
 from biomimic.tasks.config import ImitationConfig
+from biomimic.tasks.recipes import AssistConfig
 from biomimic.tasks.registry import make_task
 
 
 @dataclass
 class BenchConfig:
     bodies: tuple[str, ...] = ("legs22", "myolegs", "myofullbody", "bimanual")
-    """Bodies without a bundled motion (bimanual) get the raw MuJoCo figure only."""
+    """Bodies without a bundled motion (bimanual) get the raw MuJoCo figure only; 'pair' is the
+    assistive pair (two humanoids and the seat of the help-up clip, `tasks/assist.py`)."""
     batch_sizes: tuple[int, ...] = (16, 64, 128)
     seconds: float = 12.0
     """Measuring time per figure, split over `rounds` alternating rounds."""
@@ -47,15 +50,28 @@ def _rate(fn, seconds: float, items_per_call: int) -> float:
     return n * items_per_call / (time.perf_counter() - start)
 
 
+PAIR = "pair"
+
+
+def _task_config(body_name: str, num_envs: int, nthread: int) -> ImitationConfig:
+    if body_name == PAIR:
+        return AssistConfig(num_envs=num_envs, nthread=nthread)
+    return ImitationConfig(body=body_name, num_envs=num_envs, nthread=nthread)
+
+
 class _Raw:
     """Raw MuJoCo: the same batch stepping the simulator uses, random controls, nothing else."""
 
     def __init__(self, body_name: str, num_envs: int, nthread: int):
-        body = load_body(body_name)
-        self.batch = mujoco.batch.Batch(body.model, num_envs, nthread=nthread, persistent=True)
+        if body_name == PAIR:
+            scene = pair_scene(load_pairs("help_up"))
+            model, self.substeps = scene.model, scene.control_substeps
+        else:
+            body = load_body(body_name)
+            model, self.substeps = body.model, body.control_substeps
+        self.batch = mujoco.batch.Batch(model, num_envs, nthread=nthread, persistent=True)
         self.ctrl = self.batch.bind("ctrl")
         self.batch.reset()
-        self.substeps = body.control_substeps
         self.rng = np.random.default_rng(0)
 
     def __call__(self) -> None:
@@ -67,14 +83,15 @@ class _Env:
     """The imitation environment with random actions: physics, observations, reward, resets."""
 
     def __init__(self, body_name: str, num_envs: int, nthread: int):
-        self.task = make_task(ImitationConfig(body=body_name, num_envs=num_envs, nthread=nthread))
+        self.task = make_task(_task_config(body_name, num_envs, nthread))
         self.task.reset()
         self.gen = torch.Generator().manual_seed(0)
 
     def __call__(self) -> None:
-        action = torch.rand(self.task.num_envs, self.task.act_dim, generator=self.gen) * 2 - 1
+        n = self.task.num_envs
+        actions = {a: torch.rand(n, d, generator=self.gen) * 2 - 1 for a, d in self.task.act_dims.items()}
         with torch_threads(1):  # as the trainer's rollouts run it
-            self.task.step({self.task.agent: action})
+            self.task.step(actions)
 
 
 class _Train:
@@ -82,7 +99,7 @@ class _Train:
 
     def __init__(self, body_name: str, num_envs: int, nthread: int, tmp: Path):
         cfg = TrainConfig(
-            task=ImitationConfig(body=body_name, num_envs=num_envs, nthread=nthread),
+            task=_task_config(body_name, num_envs, nthread),
             ppo=PPOConfig(total_steps=10**12),
             runs_dir=str(tmp),
             run_name=f"{body_name}-{num_envs}",
@@ -103,7 +120,7 @@ def measure(body: str, num_envs: int, cfg: BenchConfig, tmp: Path) -> dict:
     the median of the rounds' own ratios (a subject against the raw round just before it), so
     a slow spell of the machine does not land in one subject's figure only."""
     subjects = {"raw": (_Raw(body, num_envs, cfg.nthread), 1, num_envs)}
-    if body in BUNDLED:
+    if body in BUNDLED or body == PAIR:
         subjects["env"] = (_Env(body, num_envs, cfg.nthread), 1, num_envs)
         if cfg.train:
             trainer = _Train(body, num_envs, cfg.nthread, tmp)

@@ -16,7 +16,7 @@ from biomimic.learn.train import TrainConfig
 from biomimic.motion.ablation import AblationConfig
 from biomimic.motion.benchmark import RetargetBenchConfig
 from biomimic.motion.dataset import DatasetConfig, SourceOptions
-from biomimic.studies.assist.cli import AssistAblation, AssistTrainConfig
+from biomimic.studies.assist.cli import AssistAblation, AssistTrainConfig, Distill
 from biomimic.studies.gait.cli import Demo, Gait, GaitStudy, TrainGait
 
 
@@ -339,10 +339,19 @@ class MakeHelpUp:
     holding and pulling, then stepping back) as a PairMotion, its seat in the metadata."""
 
     out: tyro.conf.Positional[Path] = Path("help_up.npz")
+    """The pair's file; with --variants, a folder for them (a pair task's `--task.motion`)."""
+    variants: int = 0
+    """Write this many variants instead (the supporter 0.55-0.65 m away, phases 0.85-1.2 x as long)."""
+    seed: int = 0
 
     def execute(self) -> None:
-        from biomimic.motion.help_up import help_up_pair
+        from biomimic.motion.help_up import help_up_pair, help_up_variants
 
+        if self.variants:
+            for pair in help_up_variants(self.variants, self.seed):
+                pair.save(self.out / f"{pair.metadata['name']}.npz")
+            print(f"written: {self.variants} help-up variants under {self.out}")
+            return
         pair, seat = help_up_pair()
         pair.save(self.out)
         print(f"{pair.num_frames} frames at {pair.fps:g} fps, seat {seat.height:.2f} m high; written: {self.out}")
@@ -406,6 +415,7 @@ COMMANDS = {
     "make-clips": MakeClips,
     "retarget-ablation": RetargetAblation,
     "assist-ablation": AssistAblation,
+    "distill": Distill,
 }
 
 

@@ -9,9 +9,17 @@ from biomimic.bodies.scene import build_scene
 from biomimic.motion.help_up import HAND_GAP, PHASES, RECIPIENT, SUPPORTER, Seat, help_up_pair
 
 
-@pytest.fixture(scope="module")
-def pair():
-    return help_up_pair()[0]
+@pytest.fixture(
+    scope="module", params=[(0.60, 1.0), (0.55, 1.2), (0.65, 0.85)], ids=["bundled", "near-slow", "far-fast"]
+)
+def pair(request):
+    """The bundled pair, and the two extreme variants `help_up_variants` draws between."""
+    stance, tempo = request.param
+    return help_up_pair(stance=stance, tempo=tempo)[0]
+
+
+def _tempo(pair) -> float:
+    return pair.metadata["tempo"]
 
 
 def _site(motion, name):
@@ -20,7 +28,7 @@ def _site(motion, name):
 
 def test_a_valid_pair_on_one_clock(pair):
     assert pair.roles == ["supporter", "recipient"] and pair.fps == 30.0
-    assert pair.num_frames == round(30 * sum(PHASES.values()))
+    assert pair.num_frames == round(30 * _tempo(pair) * sum(PHASES.values()))
     assert pair.motions["recipient"].body == RECIPIENT and pair.motions["supporter"].body == SUPPORTER
 
 
@@ -29,7 +37,7 @@ def test_feet_stay_planted(pair):
     for site in ("mimic_ankle_l", "mimic_ankle_r", "mimic_toe_l", "mimic_toe_r"):
         drift = np.abs(_site(rec, site) - _site(rec, site)[0]).max()
         assert drift < 1e-3, site  # the recipient never moves its feet
-    before_step = int(30 * (sum(PHASES.values()) - PHASES["step"]))
+    before_step = int(30 * _tempo(pair) * (sum(PHASES.values()) - PHASES["step"]))
     for site in ("mimic_ankle_l", "mimic_ankle_r"):
         path = _site(sup, site)
         assert np.abs(path[:before_step] - path[0]).max() < 1e-3  # planted while it holds and pulls
@@ -56,7 +64,7 @@ def test_the_seat_carries_the_recipient_until_lift_off_and_the_recipient_stands(
     seat = Seat.of(pair)
     t = np.arange(pair.num_frames) / pair.fps
     hip = rec.qpos[:, 2]
-    seated = t < 1.8  # reach and lean
+    seated = t < (PHASES["reach"] + PHASES["lean"]) * _tempo(pair)
     assert np.abs(hip[seated] - hip[0]).max() < 0.01 and hip[0] - seat.height < 0.12
     assert hip[-1] > 0.9 * (hip.max())  # standing at the end
     assert pair.metadata["seat_lift_off_s"] < t[np.argmax(hip > hip[0] + 0.05)] + 0.5

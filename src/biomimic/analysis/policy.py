@@ -7,13 +7,11 @@ from pathlib import Path
 
 import torch
 
-from biomimic.errors import CheckpointError
-from biomimic.learn.groups import saved_groups
+from biomimic.learn.groups import load_groups
 from biomimic.learn.ppo import PPO
 from biomimic.learn.train import TrainConfig, load_run_config
 from biomimic.runs import load_checkpoint
 from biomimic.tasks.imitation import ImitationTask
-from biomimic.tasks.observations import checkpoint_layout
 from biomimic.tasks.registry import make_task
 
 
@@ -28,18 +26,6 @@ def load_policy(
     cfg.task = dataclasses.replace(cfg.task, **overrides)
     state = load_checkpoint(run_dir, checkpoint)
     task = make_task(cfg.task)
-    policies = {}
-    for agent, saved in saved_groups(state, task.agents).items():
-        layout = task.obs_layouts[agent]
-        trained_on = checkpoint_layout(saved, layout)
-        if trained_on != layout:
-            raise CheckpointError(
-                f"{run_dir}: its policy of {agent} reads the observation terms {trained_on.to_json()}, the task "
-                f"builds {layout.to_json()}"
-            )
-        ppo = PPO(layout.size, task.act_dims[agent], cfg.ppo, device=task.device)
-        ppo.load_state_dict(saved["ppo"])
-        ppo.agent.eval()
-        policies[agent] = ppo
+    policies = load_groups(state, task, cfg.ppo, str(run_dir))
     torch.set_num_threads(1)  # playback: small tensors beside the physics threads (sim/threads.py)
     return cfg, task, policies

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import torch
 
 from biomimic.errors import CheckpointError
-from biomimic.learn.ppo import PPO
-from biomimic.tasks.observations import ObsLayout
+from biomimic.learn.ppo import PPO, PPOConfig
+from biomimic.tasks.observations import ObsLayout, checkpoint_layout
 
 
 @dataclass
@@ -49,6 +49,25 @@ def saved_groups(state: dict, agents: tuple[str, ...], share_one: bool = False) 
     if missing:
         raise CheckpointError(f"the checkpoint has policies for {sorted(groups)}, not for the agents {missing}")
     return {a: groups[a] for a in agents}
+
+
+def load_groups(state: dict, task, cfg: PPOConfig, source: str) -> dict[str, PPO]:
+    """Each agent's policy of a checkpoint `state`, built for `task` and in evaluation mode; its
+    observation terms must be the ones the task builds (`source` names the run in the error)."""
+    policies = {}
+    for agent, saved in saved_groups(state, task.agents).items():
+        layout = task.obs_layouts[agent]
+        trained_on = checkpoint_layout(saved, layout)
+        if trained_on != layout:
+            raise CheckpointError(
+                f"{source}: its policy of {agent} reads the observation terms {trained_on.to_json()}, the task "
+                f"builds {layout.to_json()}"
+            )
+        ppo = PPO(layout.size, task.act_dims[agent], cfg, device=task.device)
+        ppo.load_state_dict(saved["ppo"])
+        ppo.agent.eval()
+        policies[agent] = ppo
+    return policies
 
 
 def act_deterministic(groups: dict[str, PPO], obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:

@@ -148,12 +148,17 @@ class _Person:
         return q
 
 
-def help_up_pair(fps: float = 30.0) -> tuple[PairMotion, Seat]:
-    """The bundled help-up pair at `fps`, and its seat."""
+def help_up_pair(
+    fps: float = 30.0, stance: float = 0.60, tempo: float = 1.0, name: str = "help_up"
+) -> tuple[PairMotion, Seat]:
+    """The bundled help-up pair at `fps`, and its seat; `stance` (m): how far in front of the
+    recipient's ankles the supporter stands; `tempo`: a factor on every phase's duration (the
+    variants `help_up_variants` makes, for training on several clips)."""
     rec, sup = _Person(RECIPIENT), _Person(SUPPORTER)
-    times = np.arange(0.0, sum(PHASES.values()), 1.0 / fps)
-    edges = np.cumsum([0.0, *PHASES.values()])
-    phase = {name: (times - edges[k]) / PHASES[name] for k, name in enumerate(PHASES)}
+    phases = {k: v * tempo for k, v in PHASES.items()}
+    times = np.arange(0.0, sum(phases.values()), 1.0 / fps)
+    edges = np.cumsum([0.0, *phases.values()])
+    phase = {k: (times - edges[i]) / phases[k] for i, k in enumerate(phases)}
     # The recipient: ankles planted at x = 0.10, seated with thighs level on the box, then the
     # trunk leans forward and the hips rise over the feet.
     ankle = np.array([0.10, rec.ankle_height])
@@ -170,7 +175,7 @@ def help_up_pair(fps: float = 30.0) -> tuple[PairMotion, Seat]:
     release = {rec: smooth(np.clip(step / 0.5, 0.0, 1.0)), sup: smooth(np.clip((step - 0.2) / 0.6, 0.0, 1.0))}
     # The supporter: facing the recipient (yaw 180 deg) a stride away, leaning back while it
     # pulls; then it lets go and steps back 0.35 m, the right foot, then the left.
-    stance_x = 0.60
+    stance_x = stance
     pull = np.radians(-8.0) * (lean - smooth(phase["release"]))
     rec_q, sup_q, solutions, held_at = [], [], {}, {}
     arms = {p: [p.q[f"{s}_{j}"] for s in "lr" for j in ARM_JOINTS] for p in (rec, sup)}
@@ -219,8 +224,8 @@ def help_up_pair(fps: float = 30.0) -> tuple[PairMotion, Seat]:
             out.append(pose)
     rec_q, sup_q = np.array(rec_q), np.array(sup_q)
     motions = {
-        "supporter": Motion.from_poses(sup.body, sup_q, fps, {"name": "help_up/supporter", "role": "supporter"}),
-        "recipient": Motion.from_poses(rec.body, rec_q, fps, {"name": "help_up/recipient", "role": "recipient"}),
+        role: Motion.from_poses(person.body, q, fps, {"name": f"{name}/{role}", "role": role})
+        for role, person, q in (("supporter", sup, sup_q), ("recipient", rec, rec_q))
     }
     # Hands together from the end of the reach until they let go; the thighs on the box
     # until a quarter of the way into the rise (the seat is not a person: its lift-off time is in
@@ -229,9 +234,22 @@ def help_up_pair(fps: float = 30.0) -> tuple[PairMotion, Seat]:
     names = ["supporter/hand_r-recipient/hand_l", "supporter/hand_l-recipient/hand_r"]
     seat = Seat(height=seat_h, x_min=seated[0] - 0.25, x_max=seated[0] + 0.15)
     meta = {
-        "name": "help_up",
+        "name": name,
+        "stance_m": stance,
+        "tempo": tempo,
         "seat": seat.as_metadata(),
-        "seat_lift_off_s": float(edges[2] + 0.25 * PHASES["rise"]),
+        "seat_lift_off_s": float(edges[2] + 0.25 * phases["rise"]),
         "generated_by": "biomimic.motion.help_up",
     }
     return PairMotion(motions, names, np.stack([held, held], axis=1), meta), seat
+
+
+def help_up_variants(count: int, seed: int = 0, fps: float = 30.0) -> list[PairMotion]:
+    """`count` help-up pairs with the supporter standing 0.55 to 0.65 m away and the phases 0.85
+    to 1.2 times as long (the same two people and seat, so they share one scene)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(count):
+        stance, tempo = float(rng.uniform(0.55, 0.65)), float(rng.uniform(0.85, 1.2))
+        out.append(help_up_pair(fps, round(stance, 3), round(tempo, 3), f"help_up_{k:02d}")[0])
+    return out

@@ -1,5 +1,5 @@
-"""The assistive pair's command line: the pair's training config (`biomimic train-assist`) and
-`assist-ablation`, registered into the `biomimic` command by `cli.py`."""
+"""The assistive pair's command line: the pair's training config (`biomimic train-assist`),
+`distill` and `assist-ablation`, registered into the `biomimic` command by `cli.py`."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from typing import Annotated
 
 import tyro
 
+from biomimic.learn.distill import DistillConfig
 from biomimic.learn.train import TrainConfig
 from biomimic.studies.assist.ablation import AblationConfig
 from biomimic.tasks.recipes import AssistConfig
@@ -18,6 +19,27 @@ class AssistTrainConfig(TrainConfig):
     """A training run of the assistive pair: `TrainConfig` with the pair task's settings."""
 
     task: AssistConfig = field(default_factory=AssistConfig)
+
+
+@dataclass
+class AssistDistillConfig(DistillConfig):
+    """DAgger distillation of pair specialists: `DistillConfig` with the pair task's settings."""
+
+    task: AssistConfig = field(default_factory=AssistConfig)
+
+
+@dataclass
+class Distill:
+    """Distil one generalist pair policy from specialist runs by DAgger (--teachers RUN ...,
+    --task.motion a folder of every clip they cover; e.g. `biomimic make-help-up clips/
+    --variants 8`, specialists each on a subfolder)."""
+
+    config: Annotated[AssistDistillConfig, tyro.conf.arg(name="")] = field(default_factory=AssistDistillConfig)
+
+    def execute(self) -> None:
+        from biomimic.learn.distill import distill
+
+        print(f"run folder: {distill(self.config)}")
 
 
 @dataclass

@@ -134,11 +134,14 @@ class GaitStudy:
 
 @dataclass
 class Demo:
-    """Walk the shipped gait policies: walk-level and walk-rough, each on level and rough ground,
-    with a video of each on its own ground and the gait-study report (about a minute on 2 CPU
-    cores)."""
+    """'gait' (the default): walk the shipped gait policies, walk-level and walk-rough, each on
+    level and rough ground, with a video of each on its own ground and the gait-study report
+    (about a minute on 2 CPU cores). 'assist': the shipped pair policy helping its recipient up
+    from the seat of the generated help-up clip, its table and video."""
 
+    which: tyro.conf.Positional[Literal["gait", "assist"]] = "gait"
     out: Path = Path("demo")
+    assist_policy: str = "help-up"
     level_policy: str = "walk-level"
     rough_policy: str = "walk-rough"
     episodes: int = 4
@@ -146,6 +149,14 @@ class Demo:
     video_seconds: float = 3.0
 
     def execute(self) -> None:
+        if self.which == "assist":
+            from biomimic.analysis.assist_eval import table
+            from biomimic.studies.assist.demo import assist_demo
+
+            result, video = assist_demo(self.assist_policy, self.out, 4 * self.episodes, self.video_seconds * 2)
+            print(table(result))
+            print(f"written: {self.out / 'assist.md'}, {video}")
+            return
         from biomimic.analysis.render import render
         from biomimic.runs import resolve_run
         from biomimic.studies.gait.evaluate import GaitEvalConfig

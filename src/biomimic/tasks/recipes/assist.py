@@ -84,9 +84,9 @@ class AssistConfig(ImitationConfig):
     retarget_gate: float = 1.3
     """Dynamic reference retargeting: while the two roots are within this (m, horizontally), the
     supporter's hand references move with the recipient's tracking error; 0: off."""
-    psi_share: float = 0.0
+    psi_share: float = 0.2
     """Physical state initialization: the share of new episodes started from a recent simulated
-    state both agents tracked well (not a mocap frame); 0: off."""
+    state both agents tracked well (not a mocap frame); 0: off (evaluation turns it off)."""
     psi_buffer: int = 256
     """How many recent good simulated states physical state initialization keeps."""
     start_noise: float = 0.0
