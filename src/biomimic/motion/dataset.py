@@ -36,7 +36,7 @@ from biomimic.motion.quality import QualityThresholds
 from biomimic.motion.retarget import RetargetConfig, Retargeter
 from biomimic.motion.site_maps import DEFAULT_MAPS, SiteMap, load_site_map
 
-SOURCE_SUFFIXES = (".npz", ".bvh", ".amc", ".c3d", ".mot", ".sto", ".csv")
+SOURCE_SUFFIXES = (".npz", ".bvh", ".amc", ".c3d", ".trc", ".pkl", ".mot", ".sto", ".csv")
 SUMMARY_FIELDS = (
     "clip", "status", "file", "frames", "seconds", "flagged", "joint_limit_violation_rate", "tendon_jump_rate",
     "site_rmse_m", "max_penetration_m", "max_floating_m", "foot_skate_m_s", "max_joint_velocity_rad_s",
@@ -103,7 +103,7 @@ def read_markers(path: Path, opts: SourceOptions) -> tuple[list[tuple[str, Marke
     """The point sets of a point-based source, each with a clip-name suffix ('' for a one-person
     file, '_p0', '_p1', ... for each person of a multi-person SMPL-X file), and the format
     family; None for joint-angle tables."""
-    from biomimic.motion import asf, bvh, c3d, smpl
+    from biomimic.motion import asf, bvh, c3d, phc, smpl, trc
 
     suffix = path.suffix.lower()
     if suffix == ".bvh":
@@ -114,6 +114,11 @@ def read_markers(path: Path, opts: SourceOptions) -> tuple[list[tuple[str, Marke
         return [
             ("", c3d.load_c3d(path, up_axis=opts.up_axis or "z", unit=opts.unit, timeout=opts.c3d_timeout_s))
         ], "c3d"
+    if suffix == ".trc":  # OpenSim markers: y up, the file's units; gait-lab marker names as in C3D
+        return [("", trc.load_trc(path, up_axis=opts.up_axis or "y", unit=opts.unit))], "c3d"
+    if suffix == ".pkl":  # PHC / AssistMimic motion files: one clip per sequence
+        seqs = phc.load_phc(path, opts.smpl_model, opts.up_axis or "z", opts.fps, opts.trust_pickle)
+        return [("" if len(seqs) == 1 else f"_{name}", markers) for name, markers in seqs], "smpl"
     if suffix == ".npz":
         try:
             with np.load(path, allow_pickle=False) as f:

@@ -7,6 +7,7 @@ explicit here, once: a source states its length unit and up axis and `to_world` 
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -104,20 +105,42 @@ class MarkerSet:
         meta = dict(self.metadata, converted_from={"unit": unit, "up_axis": up_axis})
         return MarkerSet(self.fps, list(self.names), pos, rot, self.source, meta)
 
-    def combine(self, groups: dict[str, list[str]]) -> MarkerSet:
-        """A new set with one point per group: the mean of the named points (e.g. a knee joint
-        centre from its lateral and medial markers). Frames where a point is missing (NaN) are
-        filled by linear interpolation; a point missing throughout is an error."""
-        names, pos, rot = [], [], []
+    def combine(self, groups: dict[str, list[str]], trim_ends: bool = False) -> MarkerSet:
+        """A new set with one point per group: the mean of the group's points present in each
+        frame (e.g. a knee joint centre from its lateral and medial markers, or the one of them
+        seen). Frames where a point is missing altogether (NaN) are filled by linear
+        interpolation; a point missing throughout is an error. `trim_ends`: frames before every
+        point has been seen, or after the last that sees them all, are cut off (with a warning
+        and `trimmed_frames` in the metadata) instead of holding a point still there."""
+        names, pos, rot, seen = [], [], [], []
         for new, members in groups.items():
             idx = [self.index(m) for m in members]
-            pts = _fill_gaps(self.positions[:, idx].mean(axis=1), f"{self.source}: {new} ({'+'.join(members)})")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a frame where every member is lost: NaN
+                mean = np.nanmean(self.positions[:, idx], axis=1)
+            seen.append(np.isfinite(mean).all(axis=1))
             names.append(new)
-            pos.append(pts)
+            pos.append(_fill_gaps(mean, f"{self.source}: {new} ({'+'.join(members)})"))
             if self.rotations is not None:
                 rot.append(self.rotations[:, idx[0]])
         rotations = np.stack(rot, axis=1) if rot and len(rot) == len(names) else None
-        return MarkerSet(self.fps, names, np.stack(pos, axis=1), rotations, self.source, dict(self.metadata))
+        positions, meta = np.stack(pos, axis=1), dict(self.metadata)
+        if trim_ends:
+            every = np.logical_and.reduce(seen)
+            if not every.any():
+                raise MotionFormatError(f"{self.source}: no frame sees every mapped point")
+            first, end = int(np.argmax(every)), len(every) - int(np.argmax(every[::-1]))
+            if first > 0 or end < len(every):
+                lost = [n for n, s in zip(names, seen, strict=True) if not (s[:first].all() and s[end:].all())]
+                warnings.warn(
+                    f"{self.source}: frames {first}-{end - 1} of {len(every)} kept; before and after them "
+                    f"{', '.join(lost)} are not seen",
+                    stacklevel=2,
+                )
+                positions = positions[first:end]
+                rotations = None if rotations is None else rotations[first:end]
+                meta["trimmed_frames"] = [first, end]
+        return MarkerSet(self.fps, names, positions, rotations, self.source, meta)
 
 
 def _fill_gaps(points: np.ndarray, label: str) -> np.ndarray:

@@ -52,7 +52,7 @@ def retarget_pair(
 def mapped_sites(markers: MarkerSet, body_name: str, site_map: SiteMap | None) -> MarkerSet:
     """A capture's points on the body's sites (the pelvis first), at the body's control rate."""
     body = load_body(body_name)
-    sites = map_to_sites(markers, body, site_map) if site_map is not None else markers
+    sites = map_to_sites(markers, body, site_map, trim_ends=False) if site_map is not None else markers
     sites = sites.combine({n: [n] for n, _ in body.info.mimic_sites if n in sites.names})  # the body's order
     return resample_markers(sites, body.control_hz)
 

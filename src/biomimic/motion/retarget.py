@@ -95,8 +95,10 @@ class Calibration:
         }
 
 
-def map_to_sites(markers: MarkerSet, body: Body, site_map: SiteMap) -> MarkerSet:
-    """Points named by the body's mimic sites, each the mean of its mapped source points."""
+def map_to_sites(markers: MarkerSet, body: Body, site_map: SiteMap, trim_ends: bool = True) -> MarkerSet:
+    """Points named by the body's mimic sites, each the mean of its mapped source points seen;
+    with `trim_ends` (not for a pair, whose two people share one clock) the frames at either end
+    where a mapped site is not seen are cut off (`MarkerSet.combine`)."""
     site_names = [n for n, _ in body.info.mimic_sites]
     groups = {}
     for name in site_names:
@@ -114,7 +116,7 @@ def map_to_sites(markers: MarkerSet, body: Body, site_map: SiteMap) -> MarkerSet
             f"only {len(groups)} of {body.info.name!r}'s mimic sites are mapped; IK needs at least 3"
         )
     try:
-        return markers.combine(groups)
+        return markers.combine(groups, trim_ends=trim_ends)
     except MotionFormatError as exc:
         if "no point named" not in str(exc):
             raise
@@ -412,6 +414,8 @@ class Retargeter:
             "retarget": asdict(self.cfg),
             "calibration": calib.as_dict(),
         }
+        if "trimmed_frames" in sites.metadata:  # source frames kept: the ends not every site was seen in
+            metadata["source_frames_kept"] = sites.metadata["trimmed_frames"]
         return self.make_motion(qpos, targets, metadata)
 
     def make_motion(self, qpos: np.ndarray, targets: MarkerSet, metadata: dict) -> Motion:

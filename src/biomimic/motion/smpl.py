@@ -191,7 +191,7 @@ def resolve_model_path(model_path: str | None, gender: str, family: str) -> Path
     )
 
 
-def _model_for(clip: Path, model_path: str | None, gender: str, family: str, trust_pickle: bool) -> SMPLModel:
+def model_for(clip: Path, model_path: str | None, gender: str, family: str, trust_pickle: bool) -> SMPLModel:
     """The clip's model, with the clip named in any error (a folder job has many clips)."""
     try:
         return load_smpl_model(resolve_model_path(model_path, gender, family), trust_pickle)
@@ -209,7 +209,7 @@ def _read_params(path: Path) -> dict[str, np.ndarray]:
         raise MotionFormatError(f"{path}: not a readable .npz parameter file ({exc})") from exc
 
 
-def _field(data: dict, key: str, path: Path, shape_tail: tuple[int, ...] | None = None) -> np.ndarray:
+def param_field(data: dict, key: str, path: Path, shape_tail: tuple[int, ...] | None = None) -> np.ndarray:
     if key not in data:
         raise MotionFormatError(f"{path}: missing field {key!r} (has {', '.join(sorted(data))})")
     arr = np.asarray(data[key], dtype=np.float64)
@@ -268,21 +268,21 @@ def load_amass(
         raise MotionFormatError(
             f"{path}: not an AMASS SMPL-H file: needs 'poses' and 'trans' (has {', '.join(sorted(data))})"
         )
-    poses = _field(data, "poses", path)
+    poses = param_field(data, "poses", path)
     if poses.ndim != 2 or poses.shape[1] % 3:
         raise MotionFormatError(f"{path}: field 'poses' must have shape (frames, 3 x joints), got {poses.shape}")
-    trans = _field(data, "trans", path, (3,))
+    trans = param_field(data, "trans", path, (3,))
     if len(trans) != len(poses):
         raise MotionFormatError(f"{path}: 'poses' has {len(poses)} frames but 'trans' has {len(trans)}")
-    betas = _field(data, "betas", path) if "betas" in data else np.zeros(10)
+    betas = param_field(data, "betas", path) if "betas" in data else np.zeros(10)
     rate = _frame_rate(data, path, fps)
-    model = _model_for(path, model_path, _gender(data), "SMPLH", trust_pickle)
+    model = model_for(path, model_path, _gender(data), "SMPLH", trust_pickle)
     pose = poses.reshape(len(poses), -1, 3)
     if pose.shape[1] < model.num_joints:
         raise MotionFormatError(
             f"{path}: 'poses' has {pose.shape[1]} joints, the model {model.path} has {model.num_joints}"
         )
-    return _markers(model, betas, pose[:, : model.num_joints], trans, rate, path, up_axis, "amass_smplh")
+    return joint_markers(model, betas, pose[:, : model.num_joints], trans, rate, path, up_axis, "amass_smplh")
 
 
 _PER_PERSON = {"root_orient": 2, "pose_body": 2, "pose_hand": 2, "pose_jaw": 2, "pose_eye": 2, "trans": 2, "betas": 1}
@@ -324,33 +324,33 @@ def load_smplx(
             gender = data.get("gender")
             if gender is not None and np.ndim(gender) == 1:
                 data["gender"] = gender[person]
-    root = _field(data, "root_orient", path, (3,))
+    root = param_field(data, "root_orient", path, (3,))
     T = len(root)
-    body = _field(data, "pose_body", path, (63,))
-    hand = _field(data, "pose_hand", path, (90,)) if "pose_hand" in data else np.zeros((T, 90))
-    jaw = _field(data, "pose_jaw", path, (3,)) if "pose_jaw" in data else np.zeros((T, 3))
-    eye = _field(data, "pose_eye", path, (6,)) if "pose_eye" in data else np.zeros((T, 6))
-    trans = _field(data, "trans", path, (3,))
+    body = param_field(data, "pose_body", path, (63,))
+    hand = param_field(data, "pose_hand", path, (90,)) if "pose_hand" in data else np.zeros((T, 90))
+    jaw = param_field(data, "pose_jaw", path, (3,)) if "pose_jaw" in data else np.zeros((T, 3))
+    eye = param_field(data, "pose_eye", path, (6,)) if "pose_eye" in data else np.zeros((T, 6))
+    trans = param_field(data, "trans", path, (3,))
     for key, arr in (("pose_body", body), ("pose_hand", hand), ("trans", trans)):
         if len(arr) != T:
             raise MotionFormatError(f"{path}: 'root_orient' has {T} frames but {key!r} has {len(arr)}")
-    betas = _field(data, "betas", path) if "betas" in data else np.zeros(10)
+    betas = param_field(data, "betas", path) if "betas" in data else np.zeros(10)
     if betas.ndim == 2:  # per-frame betas in some exports: the subject's shape is constant
         betas = betas[0]
     rate = _frame_rate(data, path, fps)
-    model = _model_for(path, model_path, _gender(data), "SMPLX", trust_pickle)
+    model = model_for(path, model_path, _gender(data), "SMPLX", trust_pickle)
     if model.num_joints != len(SMPLX_JOINTS):
         raise MotionFormatError(
             f"{path}: SMPL-X parameters need a 55-joint SMPL-X model, {model.path} has {model.num_joints}"
         )
     pose = np.concatenate([root, body, jaw, eye, hand], axis=1).reshape(T, -1, 3)
-    markers = _markers(model, betas, pose, trans, rate, path, up_axis, "smplx")
+    markers = joint_markers(model, betas, pose, trans, rate, path, up_axis, "smplx")
     if people > 1:
         markers.metadata["person"] = person
     return markers
 
 
-def _markers(model, betas, pose, trans, fps, path, up_axis, kind) -> MarkerSet:
+def joint_markers(model, betas, pose, trans, fps, path, up_axis, kind) -> MarkerSet:
     pos, rot = model.forward(betas, pose, trans)
     meta = {"format": kind, "model_file": Path(model.path).name, "num_betas": int(np.size(betas))}
     return MarkerSet(fps, model.joint_names, pos, rot, str(path), meta).to_world("m", up_axis)

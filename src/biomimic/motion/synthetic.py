@@ -66,6 +66,30 @@ def site_markers(body: Body, motion: Motion, with_rotations: bool = True) -> Mar
     return MarkerSet(motion.fps, names, pos, mat if with_rotations else None, f"{motion.body} sites", meta)
 
 
+def write_trc(markers: MarkerSet, path: str | os.PathLike, unit: str = "mm") -> Path:
+    """Write marker positions as an OpenSim TRC file (y up, in `unit`; a NaN marker's fields empty)."""
+    from biomimic.motion.markers import unit_scale, up_rotation
+
+    pos = markers.positions @ up_rotation("y") / unit_scale(unit)  # z up -> y up: the inverse rotation
+    T, M = pos.shape[:2]
+    head = [
+        f"PathFileType\t4\t(X/Y/Z)\t{Path(path).name}",
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
+        f"{markers.fps:.2f}\t{markers.fps:.2f}\t{T}\t{M}\t{unit}\t{markers.fps:.2f}\t1\t{T}",
+        "Frame#\tTime\t" + "\t\t\t".join(markers.names),
+        "\t\t" + "\t".join(f"{a}{k + 1}" for k in range(M) for a in "XYZ"),
+        "",
+    ]
+    rows = []
+    for t in range(T):
+        cells = ["" if np.isnan(v) else f"{v:.4f}" for v in pos[t].ravel()]
+        rows.append(f"{t + 1}\t{t / markers.fps:.5f}\t" + "\t".join(cells))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(head + rows) + "\n")
+    return path
+
+
 def write_c3d(markers: MarkerSet, path: str | os.PathLike, unit: str = "mm") -> Path:
     """Write marker positions to a C3D file (z up, in `unit`) with ezc3d."""
     import ezc3d
@@ -108,6 +132,11 @@ def _tree(names: list[str]) -> tuple[np.ndarray, np.ndarray]:
     parents = list(_BODY_PARENTS)
     rest = [_REST[n] for n in BODY_JOINTS]
     for name in names[len(BODY_JOINTS) :]:
+        if name in ("left_hand", "right_hand"):  # plain SMPL: one joint per hand, beyond the wrist
+            side = name.split("_")[0]
+            parents.append(BODY_JOINTS.index(f"{side}_wrist"))
+            rest.append(((0.77 if side == "left" else -0.77), 0.45, -0.03))
+            continue
         if name in ("jaw", "left_eye", "right_eye"):
             parents.append(BODY_JOINTS.index("head"))
             rest.append(_REST[name])
@@ -126,7 +155,7 @@ def write_smpl_like_model(path: str | os.PathLike, family: str = "SMPLH", num_be
     """A model file with the official arrays (v_template, shapedirs, J_regressor, kintree_table,
     weights, f) over a small mesh: a few vertices scattered around each joint, which the joint
     regressor averages back to the joint. Shape blend shapes stretch the body (beta 0: height)."""
-    names = SMPLX_JOINTS if family.upper() == "SMPLX" else SMPLH_JOINTS
+    names = {"SMPLX": SMPLX_JOINTS, "SMPL": BODY_JOINTS + ["left_hand", "right_hand"]}.get(family.upper(), SMPLH_JOINTS)
     rest, parents = _tree(list(names))
     rng = np.random.default_rng(seed)
     per_joint = 6

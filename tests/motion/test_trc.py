@@ -1,0 +1,77 @@
+"""OpenSim TRC marker files: read back in metres, z up, lost markers as gaps; malformed files
+named by line and field; a TRC walk retargets through `biomimic retarget`."""
+
+import numpy as np
+import pytest
+
+from biomimic.errors import MotionFormatError
+from biomimic.motion.dataset import DatasetConfig, retarget_dataset
+from biomimic.motion.markers import MarkerSet
+from biomimic.motion.motion import Motion
+from biomimic.motion.synthetic import site_markers, write_trc
+from biomimic.motion.trc import load_trc
+
+
+@pytest.fixture
+def markers(legs22, walk):
+    mk = site_markers(legs22, walk, with_rotations=False)
+    mk.positions[:30, mk.names.index("mimic_ankle_r")] = np.nan  # lost for the first 30 frames
+    return mk
+
+
+def test_a_trc_reads_back_in_metres_z_up_with_its_gaps(tmp_path, markers):
+    path = write_trc(markers, tmp_path / "walk.trc", unit="mm")
+    back = load_trc(path)
+    assert back.names == markers.names and back.fps == markers.fps
+    np.testing.assert_allclose(back.positions, markers.positions, atol=1e-6)  # NaN where lost, in both
+    assert np.isnan(back.positions[:30, markers.names.index("mimic_ankle_r")]).all()
+    assert load_trc(write_trc(markers, tmp_path / "m.trc", unit="m")).positions[40, 0, 2] == pytest.approx(
+        markers.positions[40, 0, 2], abs=1e-4
+    )
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda lines: ["Hello"] + lines[1:], "not a TRC file"),
+        (
+            lambda lines: lines[:2] + [lines[2].replace("\t9\t", "\t8\t", 1)] + lines[3:],
+            "names 9 markers, the header says NumMarkers 8",
+        ),
+        (
+            lambda lines: lines[:8] + [lines[8].replace("\t", "\tabc\t", 3)] + lines[9:],
+            "line 9: a coordinate must be a number",
+        ),
+        (lambda lines: lines[:3] + ["Time\t" + lines[3]] + lines[4:], "line 4 must start with 'Frame#'"),
+        (lambda lines: lines[:7], "needs at least 2 frames"),
+    ],
+)
+def test_malformed_trc_files_name_the_line_and_field(tmp_path, markers, edit, message):
+    path = write_trc(markers, tmp_path / "bad.trc")
+    path.write_text("\n".join(edit(path.read_text().splitlines())))
+    with pytest.raises(MotionFormatError, match=message) as err:
+        load_trc(path)
+    assert "bad.trc" in str(err.value)
+
+
+def test_a_trc_walk_with_a_marker_lost_at_its_start_retargets_from_where_all_are_seen(tmp_path, markers):
+    """Issue 16 item 2: the ankle marker lost for the first 30 frames was held at its first
+    position (4.3 cm site RMSE); now those frames are cut off with a warning and recorded."""
+    write_trc(markers, tmp_path / "src" / "walk.trc")
+    with pytest.warns(UserWarning, match="frames 30-1265 of 1266 kept"):
+        rows = retarget_dataset(tmp_path / "src", tmp_path / "out", DatasetConfig(workers=1), progress=False)
+    assert rows[0]["status"] == "done" and rows[0]["site_rmse_m"] < 0.01, rows
+    motion = Motion.load(tmp_path / "out" / "walk.npz")
+    assert motion.metadata["source_frames_kept"] == [30, 1266]
+    assert motion.num_frames == 618  # the 1,236 frames kept, 200 Hz resampled to the body's 100 Hz
+
+
+def test_markers_present_are_averaged_where_one_of_a_group_is_lost(markers):
+    """A site mapped from two markers, one lost in some frames: the other's position there, not
+    a gap held or interpolated over."""
+    names = markers.names + ["knee_copy"]
+    pos = np.concatenate([markers.positions, markers.positions[:, [2]] + 0.01], axis=1)
+    pos[100:200, 2] = np.nan
+    both = MarkerSet(markers.fps, names, pos).combine({"knee": ["mimic_knee_r", "knee_copy"]})
+    np.testing.assert_allclose(both.positions[150, 0], markers.positions[150, 2] + 0.01)
+    np.testing.assert_allclose(both.positions[50, 0], markers.positions[50, 2] + 0.005)
