@@ -75,6 +75,17 @@ def test_ground_fix_lifts_a_sunken_clip_onto_the_floor():
     assert fixed["max_penetration_m"] < 0.002 and fixed["max_floating_m"] < 0.01
 
 
+def test_the_ground_fixs_shift_is_reported_apart_from_the_site_error(walk):
+    """Issue 16 item 5: a walk captured 5 cm too high is moved down onto the floor; that constant
+    offset is the ground shift (about 5 cm), not site error (which stays under 1 cm)."""
+    body = load_body("legs22")
+    m = site_markers(body, walk.resample(100.0, body.model), with_rotations=False)
+    high = MarkerSet(m.fps, m.names, m.positions[:200] + [0.0, 0.0, 0.05], None, "5 cm up")
+    quality = Retargeter(body).retarget(high).metadata["quality"]
+    assert quality["site_rmse_m"] < 0.01 and quality["ground_shift_m"] == pytest.approx(0.05, abs=0.01)
+    assert not quality["flagged"]
+
+
 def test_skate_fix_pins_a_sliding_stance_foot():
     """Markers that wander 1 cm about (as soft-tissue artefacts do) make a planted foot slide;
     pinning the sole points in contact removes most of it."""

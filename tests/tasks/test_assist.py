@@ -49,6 +49,7 @@ def test_the_contact_term_replaces_hand_tracking_near_the_partner():
 def test_power_head_height_and_torque_terms():
     state = {"muscle_force": torch.tensor([[2.0, -3.0]]), "muscle_velocity": torch.tensor([[1.0, 2.0]])}
     assert power(_ctx(state=state)).item() == pytest.approx(2.0 + 6.0)
+    assert power(_ctx(state=state), cap=5.0).item() == pytest.approx(5.0)
     caps = torch.tensor([[4.0, 6.0]])
     assert low_torque(_ctx(state=state, force_caps=caps)).item() == pytest.approx(1 - 0.5 * (0.5 + 0.5))
     sites = torch.zeros(2, 3, 3)
@@ -60,7 +61,7 @@ def test_power_head_height_and_torque_terms():
 def test_each_role_has_its_terms_and_power_weights(task):
     for role, weight in zip(ROLES, (0.0005, 0.001), strict=True):
         terms = {t.name: t for t in task.roles[role].recipe.rewards}
-        assert terms["power"].weight == -weight
+        assert terms["power"].weight == -weight and terms["power"].params["cap"] == 500.0
     assert "hand_contact" in {t.name for t in task.roles["supporter"].recipe.rewards}
     assert {"head_height", "low_torque"} <= {t.name for t in task.roles["recipient"].recipe.rewards}
 

@@ -39,8 +39,8 @@ from biomimic.motion.site_maps import DEFAULT_MAPS, SiteMap, load_site_map
 SOURCE_SUFFIXES = (".npz", ".bvh", ".amc", ".c3d", ".trc", ".pkl", ".mot", ".sto", ".csv")
 SUMMARY_FIELDS = (
     "clip", "status", "file", "frames", "seconds", "flagged", "joint_limit_violation_rate", "tendon_jump_rate",
-    "site_rmse_m", "max_penetration_m", "max_floating_m", "foot_skate_m_s", "max_joint_velocity_rad_s",
-    "reasons", "error",
+    "site_rmse_m", "ground_shift_m", "max_penetration_m", "max_floating_m", "foot_skate_m_s",
+    "max_joint_velocity_rad_s", "reasons", "error",
 )  # fmt: skip
 
 

@@ -156,12 +156,13 @@ class RetargetQuality:
     frames: int
     joint_limit_violation_rate: float  # fraction of frames with an independent joint outside its range
     tendon_jump_rate: float  # fraction of (frame, tendon) pairs flagged as jumps
-    site_rmse_m: float
+    site_rmse_m: float  # the sites against their targets, the ground fix's vertical shift left out
     max_penetration_m: float
     max_floating_m: float  # highest the lower foot is above the floor
     foot_skate_m_s: float  # mean horizontal speed of a foot in contact (its slower site)
     max_joint_velocity_rad_s: float
     upright: float = 1.0  # median cosine of the ankles-to-pelvis line with the vertical (targets)
+    ground_shift_m: float = 0.0  # mean |vertical offset| of the sites from their targets: the ground fix's move
     flagged: bool = False
     reasons: tuple[str, ...] = ()
 
@@ -240,7 +241,12 @@ def retarget_quality(
     MarkerSet (named by mimic site) the IK tracked."""
     th = thresholds or QualityThresholds()
     idx = [site_names.index(n) for n in targets.names]
-    rmse = float(np.sqrt(np.mean(np.sum((site_pos[:, idx] - targets.positions) ** 2, axis=-1))))
+    error = site_pos[:, idx] - targets.positions
+    # The ground fix moves the root, so every site, up or down by the same amount in a frame: that
+    # shift is reported on its own, not as tracking error.
+    shift = error[..., 2].mean(axis=1)
+    error[..., 2] -= shift[:, None]
+    rmse = float(np.sqrt(np.mean(np.sum(error**2, axis=-1))))
     penetration = floating = skate = 0.0
     if has_feet:
         heights = foot_heights(model, qpos)
@@ -258,6 +264,7 @@ def retarget_quality(
         max_floating_m=floating,
         foot_skate_m_s=skate,
         max_joint_velocity_rad_s=float(np.abs(qvel[:, model.jnt_dofadr[hinges]]).max()) if hinges else 0.0,
+        ground_shift_m=float(np.abs(shift).mean()),
     )
     limits = {
         "joint_limit_violation_rate": th.max_joint_limit_violation_rate,

@@ -399,10 +399,17 @@ class Retargeter:
             )
         targets, calib = self.calibrate(sites)
         qpos = self.solve(targets)
+        pin_to = targets
         if self.has_feet and self.cfg.fix_ground:
-            qpos = self.fix_ground(qpos)
+            grounded = self.fix_ground(qpos)
+            # The pinned solve tracks the targets where the ground fix moved the body to: pulled
+            # back to the unmoved targets, the legs would bend against the pinned soles.
+            lift = (grounded[:, 2] - qpos[:, 2])[:, None, None] * np.array([0.0, 0.0, 1.0])
+            pin_to = MarkerSet(targets.fps, targets.names, targets.positions + lift, targets.rotations,
+                               targets.source, targets.metadata)  # fmt: skip
+            qpos = grounded
         if self.has_feet and self.cfg.fix_skate:
-            pinned, weights = self.pin_contacts(targets, qpos)
+            pinned, weights = self.pin_contacts(pin_to, qpos)
             qpos = self.solve(pinned, weights, init=qpos)
             if self.cfg.fix_ground:
                 qpos = self.fix_ground(qpos)

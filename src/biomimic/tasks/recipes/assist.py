@@ -79,6 +79,10 @@ class AssistConfig(ImitationConfig):
     assist: AssistReward = field(default_factory=AssistReward)
     power_weights: tuple[float, float] = (0.0005, 0.001)
     """Power penalty per agent (supporter, recipient): the public configuration's."""
+    power_cap: float = 500.0
+    """The power (W) the penalty saturates at: BioMimic's. A policy fresh from its prior jitters
+    at thousands of watts, which at the public weights makes every step's reward negative, and a
+    policy paid less than nothing per step learns to end its episodes early."""
     reward_share: float = 0.5
     """The share of the recipient's reward in the supporter's (0: each its own)."""
     retarget_gate: float = 1.3
@@ -197,9 +201,9 @@ def hand_contact(
     return torch.where(d < gate, contact, track).mean(dim=1)
 
 
-def power(ctx: StepContext) -> torch.Tensor:
-    """Sum over actuators of |torque x joint velocity| (W)."""
-    return (ctx.state.muscle_force * ctx.state.muscle_velocity).abs().sum(dim=1)
+def power(ctx: StepContext, cap: float = float("inf")) -> torch.Tensor:
+    """Sum over actuators of |torque x joint velocity| (W), saturating at `cap`."""
+    return (ctx.state.muscle_force * ctx.state.muscle_velocity).abs().sum(dim=1).clamp_max(cap)
 
 
 def head_height(ctx: StepContext, head: int, standing: float) -> torch.Tensor:
@@ -241,7 +245,7 @@ def assist_recipe(cfg: AssistConfig, setup) -> Recipe:
             RewardTerm("head_height", head_height, a.head_weight, {"head": head, "standing": standing}),
             RewardTerm("low_torque", low_torque, a.torque_weight),
         ]
-    rewards.append(RewardTerm("power", power, -cfg.power_weights[ROLES.index(role)]))
+    rewards.append(RewardTerm("power", power, -cfg.power_weights[ROLES.index(role)], {"cap": cfg.power_cap}))
     return Recipe(
         observations=tuple(pair_observations(setup.foot_sensors)),
         rewards=tuple(rewards),
