@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from biomimic.errors import MotionFormatError
-from biomimic.motion.dataset import DatasetConfig, retarget_dataset
+from biomimic.motion.dataset import DatasetConfig, SourceOptions, retarget_dataset, source_window
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
 from biomimic.motion.synthetic import site_markers, write_trc
@@ -75,3 +75,24 @@ def test_markers_present_are_averaged_where_one_of_a_group_is_lost(markers):
     both = MarkerSet(markers.fps, names, pos).combine({"knee": ["mimic_knee_r", "knee_copy"]})
     np.testing.assert_allclose(both.positions[150, 0], markers.positions[150, 2] + 0.01)
     np.testing.assert_allclose(both.positions[50, 0], markers.positions[50, 2] + 0.005)
+
+
+def test_a_frame_window_and_a_treadmill_belt(tmp_path, legs22, walk):
+    """Issue 16 item 13: `--source.frames` retargets only those frames; `--source.belt-speed`
+    turns a treadmill walk (the pelvis staying put) into the overground walk it stands for."""
+    mk = site_markers(legs22, walk, with_rotations=False)
+    pelvis = mk.names.index("mimic_pelvis")
+    treadmill = mk.positions.copy()
+    treadmill[..., 0] -= treadmill[:, [pelvis], 0]  # the pelvis held at x = 0: walking on a belt
+    write_trc(MarkerSet(mk.fps, mk.names, treadmill), tmp_path / "src" / "belt.trc")
+    speed = float((mk.positions[-1, pelvis, 0] - mk.positions[0, pelvis, 0]) / ((mk.num_frames - 1) / mk.fps))
+    opts = SourceOptions(frames=(100, 500), belt_speed=speed, belt_axis="x")
+    rows = retarget_dataset(tmp_path / "src", tmp_path / "out", DatasetConfig(workers=1, source=opts), progress=False)
+    assert rows[0]["status"] == "done", rows
+    motion = Motion.load(tmp_path / "out" / "belt.npz")
+    assert motion.metadata["source_frames"] == [100, 500] and motion.metadata["belt_speed_m_s"] == speed
+    assert motion.num_frames == 200  # 400 frames at 200 Hz, at the body's 100 Hz
+    travelled = motion.qpos[-1, 0] - motion.qpos[0, 0]
+    assert travelled == pytest.approx(speed * 399 / 200, rel=0.05)
+    with pytest.raises(MotionFormatError, match="--source.frames must be FIRST END"):
+        source_window(load_trc(tmp_path / "src" / "belt.trc"), SourceOptions(frames=(10, 5000)))

@@ -73,6 +73,14 @@ class SourceOptions:
     c3d_timeout_s: float = 60.0
     """Time one C3D file may take to parse before it counts as damaged (the parser runs in a
     child process, so a file that hangs or crashes it fails alone)."""
+    frames: tuple[int, ...] = ()
+    """(first, end): retarget only these source frames of a point-based file (end exclusive);
+    empty: all."""
+    belt_speed: float = 0.0
+    """A treadmill's belt speed (m/s): added as forward travel along `belt_axis` (world, z up),
+    so a treadmill walk becomes the overground walk it stands for; 0: none."""
+    belt_axis: str = "x"
+    """The walking direction on the treadmill: 'x', '-x', 'y' or '-y' (after the up-axis turn)."""
 
 
 @dataclass
@@ -153,6 +161,33 @@ def read_markers(path: Path, opts: SourceOptions) -> tuple[list[tuple[str, Marke
     return None
 
 
+BELT_AXES = {"x": (1.0, 0.0), "-x": (-1.0, 0.0), "y": (0.0, 1.0), "-y": (0.0, -1.0)}
+
+
+def source_window(markers: MarkerSet, opts: SourceOptions) -> MarkerSet:
+    """The source frames asked for (`--source.frames`), a treadmill's belt travel added
+    (`--source.belt-speed`); each recorded in the metadata."""
+    pos, rot, meta = markers.positions, markers.rotations, dict(markers.metadata)
+    if opts.frames:
+        if len(opts.frames) != 2 or not 0 <= opts.frames[0] < opts.frames[1] <= markers.num_frames:
+            raise MotionFormatError(
+                f"{markers.source}: --source.frames must be FIRST END within its {markers.num_frames} frames, "
+                f"got {list(opts.frames)}"
+            )
+        first, end = opts.frames
+        pos, rot = pos[first:end], None if rot is None else rot[first:end]
+        meta["source_frames"] = [first, end]
+    if opts.belt_speed:
+        if opts.belt_axis not in BELT_AXES:
+            raise MotionFormatError(f"--source.belt-axis must be one of {', '.join(BELT_AXES)}, got {opts.belt_axis!r}")
+        travel = opts.belt_speed * np.arange(len(pos)) / markers.fps
+        pos = pos + travel[:, None, None] * np.array([*BELT_AXES[opts.belt_axis], 0.0])
+        meta["belt_speed_m_s"], meta["belt_axis"] = opts.belt_speed, opts.belt_axis
+    if pos is markers.positions:
+        return markers
+    return MarkerSet(markers.fps, list(markers.names), pos, rot, markers.source, meta)
+
+
 class ClipConverter:
     """Converts one source file to a Motion for one body; reused across a worker's clips."""
 
@@ -172,6 +207,7 @@ class ClipConverter:
         sets, fmt = found
         out = []
         for suffix, markers in sets:
+            markers = source_window(markers, opts)
             site_map = site_map_for(markers, self.retargeter.site_names, fmt, opts)
             out.append((name + suffix, self.retargeter.retarget(markers, site_map, name=name + suffix)))
         return out

@@ -423,6 +423,9 @@ class Retargeter:
         }
         if "trimmed_frames" in sites.metadata:  # source frames kept: the ends not every site was seen in
             metadata["source_frames_kept"] = sites.metadata["trimmed_frames"]
+        for key in ("source_frames", "belt_speed_m_s", "belt_axis"):  # what the source options changed
+            if key in markers.metadata:
+                metadata[key] = markers.metadata[key]
         return self.make_motion(qpos, targets, metadata)
 
     def make_motion(self, qpos: np.ndarray, targets: MarkerSet, metadata: dict) -> Motion:
