@@ -96,3 +96,25 @@ def test_a_frame_window_and_a_treadmill_belt(tmp_path, legs22, walk):
     assert travelled == pytest.approx(speed * 399 / 200, rel=0.05)
     with pytest.raises(MotionFormatError, match="--source.frames must be FIRST END"):
         source_window(load_trc(tmp_path / "src" / "belt.trc"), SourceOptions(frames=(10, 5000)))
+
+
+def test_a_folder_manifest_gives_one_file_its_own_up_axis(tmp_path, markers):
+    """Issue 16 item 9: one lab's file z up among y-up ones. Without the manifest it lies on its
+    side (flagged, with the up-axis hint); with `biomimic-sources.json` naming its up axis, not."""
+    from biomimic.motion.markers import up_rotation
+
+    src = tmp_path / "src"
+    write_trc(markers, src / "lab_a" / "walk.trc")
+    z_up = MarkerSet(markers.fps, markers.names, markers.positions @ up_rotation("y").T)
+    write_trc(z_up, src / "lab_b" / "walk.trc")  # its numbers are z up, as lab B exports them
+    cfg = DatasetConfig(workers=1)
+    with pytest.warns(UserWarning):
+        rows = {r["clip"]: r for r in retarget_dataset(src, tmp_path / "plain", cfg, progress=False)}
+    assert not rows["lab_a/walk"]["flagged"] and "up-axis" in rows["lab_b/walk"]["reasons"]
+    (src / "biomimic-sources.json").write_text('{"files": [{"match": "lab_b/*.trc", "up_axis": "z"}]}')
+    with pytest.warns(UserWarning):
+        rows = {r["clip"]: r for r in retarget_dataset(src, tmp_path / "managed", cfg, progress=False)}
+    assert not rows["lab_a/walk"]["flagged"] and not rows["lab_b/walk"]["flagged"], rows
+    (src / "biomimic-sources.json").write_text('{"files": [{"match": "lab_b/*", "up-axis": "z"}]}')
+    with pytest.raises(MotionFormatError, match=r"files\[0\] sets \['up-axis'\]"):
+        retarget_dataset(src, tmp_path / "bad", cfg, progress=False)

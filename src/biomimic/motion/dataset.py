@@ -12,6 +12,8 @@ from __future__ import annotations
 import contextlib
 import csv
 import ctypes
+import dataclasses
+import fnmatch
 import hashlib
 import io
 import json
@@ -236,6 +238,45 @@ class ClipConverter:
         return rt.make_motion(qpos, targets, dict(motion.metadata, name=name))
 
 
+MANIFEST = "biomimic-sources.json"
+PATH_OPTIONS = ("site_map", "smpl_model")  # relative to the manifest's folder
+
+
+def file_options(base: SourceOptions, manifest: dict, clip_path: str, where: Path) -> SourceOptions:
+    """`base` with the settings of the first manifest entry whose `match` glob fits the file's
+    path under the source folder (e.g. one lab's C3D files y up, another's with their own map)."""
+    known = {f.name for f in dataclasses.fields(SourceOptions)}
+    for k, entry in enumerate(manifest.get("files", [])):
+        if not isinstance(entry, dict) or not isinstance(entry.get("match"), str):
+            raise MotionFormatError(f"{where}: files[{k}] needs a 'match' glob (e.g. \"lab_a/*.c3d\")")
+        if not fnmatch.fnmatch(clip_path, entry["match"]):
+            continue
+        settings = {key: v for key, v in entry.items() if key != "match"}
+        unknown = sorted(set(settings) - known)
+        if unknown:
+            raise MotionFormatError(f"{where}: files[{k}] sets {unknown}; source options: {', '.join(sorted(known))}")
+        for key in PATH_OPTIONS:
+            if key in settings:
+                settings[key] = str(where.parent / settings[key])
+        if "frames" in settings:
+            settings["frames"] = tuple(settings["frames"])
+        return dataclasses.replace(base, **settings)
+    return base
+
+
+def read_manifest(src: Path) -> tuple[dict, Path]:
+    path = src / MANIFEST
+    if not (src.is_dir() and path.is_file()):
+        return {}, path
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise MotionFormatError(f"{path}: not valid JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise MotionFormatError(f"{path}: a manifest is an object with a 'files' list")
+    return data, path
+
+
 def find_sources(src: Path, out: Path | None = None) -> list[Path]:
     """Motion files under `src`, without hidden ones and without those under `out` (an output
     folder inside the source tree holds this job's own Motions, not sources)."""
@@ -323,16 +364,19 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
     for folder in {p.parent for p in out.rglob(f"*{TEMP_SUFFIX}")}:
         remove_temp_files(folder)  # what writers killed mid-write left
     base = src if src.is_dir() else src.parent
-    settings = cfg.key()
+    manifest, manifest_path = read_manifest(src)
     rows, jobs = [], []
     for path in sources:
         clip = path.relative_to(base).with_suffix("").as_posix()
-        key = hashlib.sha256((_file_hash(path) + settings).encode()).hexdigest()
+        own = dataclasses.replace(
+            cfg, source=file_options(cfg.source, manifest, path.relative_to(base).as_posix(), manifest_path)
+        )
+        key = hashlib.sha256((_file_hash(path) + own.key()).encode()).hexdigest()
         hit = _cached(out, clip, key)
         if hit is not None:
             rows.extend(hit)
         else:
-            jobs.append((str(path), clip, key))
+            jobs.append((own, str(path), clip, key))
     bar = tqdm(
         total=len(sources),
         initial=len(sources) - len(jobs),
@@ -350,7 +394,7 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
             _single_threaded_children(),
             ProcessPoolExecutor(workers, mp_context=ctx, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool,
         ):
-            futures = {pool.submit(_convert_job, cfg, s, str(out), c, k): c for s, c, k in jobs}
+            futures = {pool.submit(_convert_job, own, s, str(out), c, k): c for own, s, c, k in jobs}
             for fut in as_completed(futures):
                 try:
                     rows.extend(fut.result())
@@ -359,8 +403,8 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
                     rows.append(_row(futures[fut], "error", error=died))
                 bar.update(1)
     else:
-        for s, c, k in jobs:
-            rows.extend(_convert_job(cfg, s, str(out), c, k))
+        for own, s, c, k in jobs:
+            rows.extend(_convert_job(own, s, str(out), c, k))
             bar.update(1)
     bar.close()
     rows.sort(key=lambda r: r["clip"])
