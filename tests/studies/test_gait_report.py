@@ -4,6 +4,7 @@ import json
 import shutil
 
 import numpy as np
+import torch
 
 from biomimic.cli import main
 from biomimic.runs import shipped_policies, shipped_policy
@@ -20,7 +21,9 @@ def test_shipped_policies_are_run_folders_and_the_presets_start_from_them():
     for name in shipped_policies():
         path = shipped_policy(name)
         assert (path / "config.json").is_file() and (path / "checkpoints" / "latest.pt").is_file()
-        assert (path / "checkpoints" / "latest.pt").stat().st_size < 4_000_000  # small files
+        # Small files: a policy group (actor, critic, normalizer; no optimizer) of at most 5 MB.
+        groups = len(torch.load(path / "checkpoints" / "latest.pt", weights_only=True).get("groups", {"": 0}))
+        assert (path / "checkpoints" / "latest.pt").stat().st_size < 5_000_000 * groups
     for name in PRESETS:
         assert resolve_policy(preset(name).init_from) == shipped_policy(preset(name).init_from)
     assert load_run_config(shipped_policy("walk-rough")).task.terrain == "rough"
