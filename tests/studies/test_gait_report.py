@@ -4,10 +4,9 @@ import json
 import shutil
 
 import numpy as np
-import torch
 
 from biomimic.cli import main
-from biomimic.runs import shipped_policies, shipped_policy
+from biomimic.runs import load_checkpoint, shipped_policies, shipped_policy
 from biomimic.studies.gait.evaluate import GaitEvalConfig
 from biomimic.studies.gait.report import gait_report
 
@@ -22,7 +21,7 @@ def test_shipped_policies_are_run_folders_and_the_presets_start_from_them():
         path = shipped_policy(name)
         assert (path / "config.json").is_file() and (path / "checkpoints" / "latest.pt").is_file()
         # Small files: a policy group (actor, critic, normalizer; no optimizer) of at most 5 MB.
-        groups = len(torch.load(path / "checkpoints" / "latest.pt", weights_only=True).get("groups", {"": 0}))
+        groups = len(load_checkpoint(path).get("groups", {"": 0}))
         assert (path / "checkpoints" / "latest.pt").stat().st_size < 5_000_000 * groups
     for name in PRESETS:
         assert resolve_policy(preset(name).init_from) == shipped_policy(preset(name).init_from)
