@@ -11,6 +11,7 @@ from biomimic.learn.distill import DistillConfig, _teachers, distill
 from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig, train
 from biomimic.motion.help_up import help_up_variants
+from biomimic.runs import load_checkpoint
 from biomimic.tasks import make_task
 from biomimic.tasks.recipes import AssistConfig
 
@@ -28,11 +29,19 @@ def clips(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def specialists(clips, tmp_path_factory):
+    """Two tiny runs, one per clip, their actors' last layer scaled up so that their actions
+    are of order one (a freshly initialized actor's are near zero, nothing to learn from)."""
     runs = tmp_path_factory.mktemp("runs")
     out = []
     for k in range(2):
         task = AssistConfig(motion=str(clips / f"group{k}"), num_envs=4, nthread=1, seed=k)
-        out.append(str(train(TrainConfig(task=task, ppo=TINY, runs_dir=str(runs), run_name=f"s{k}", progress=False))))
+        run = train(TrainConfig(task=task, ppo=TINY, runs_dir=str(runs), run_name=f"s{k}", progress=False))
+        path = run / "checkpoints" / "latest.pt"
+        state = load_checkpoint(run)
+        for group in state["groups"].values():
+            group["ppo"]["agent"]["actor.out.1.weight"] *= 100.0
+        torch.save(state, path)
+        out.append(str(run))
     return out
 
 
@@ -58,7 +67,7 @@ def test_a_student_distilled_from_two_specialists(clips, specialists, tmp_path):
     assert beta[0] == 1.0 and beta[-1] == 0.0 and all(a >= b for a, b in zip(beta, beta[1:], strict=False))
     for role in ("supporter", "recipient"):
         loss = [float(r[f"imitation_loss_{role}"]) for r in rows]
-        assert loss[-1] < loss[0]
+        assert loss[-1] < 0.7 * loss[0]  # 0.72 -> 0.42 in six iterations, seed 0
     _, task, policies = load_policy(run, 2, 10, 0)
     assert set(policies) == {"supporter", "recipient"} and task.clip_names == ["help_up_00", "help_up_01"]
     with pytest.raises(Exception, match="already holds a run"):

@@ -5,6 +5,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from biomimic.learn.distributed import ONE, World, batch_moments
+
 
 class RunningNormalizer(nn.Module):
     def __init__(self, dim: int, clip: float = 10.0, eps: float = 1e-8):
@@ -16,8 +18,9 @@ class RunningNormalizer(nn.Module):
         self.register_buffer("count", torch.tensor(eps))
 
     @torch.no_grad()
-    def update(self, x: torch.Tensor) -> None:
-        batch_mean, batch_var, n = x.mean(0), x.var(0, unbiased=False), x.shape[0]
+    def update(self, x: torch.Tensor, world: World = ONE) -> None:
+        """Fold in a batch of rows (every rank's, when training runs over several processes)."""
+        batch_mean, batch_var, n = batch_moments(x, world)
         total = self.count + n
         delta = batch_mean - self.mean
         self.mean += delta * n / total

@@ -8,6 +8,7 @@ from typing import Literal
 import torch
 
 from biomimic.errors import ConfigError
+from biomimic.learn.distributed import World, average_gradients, broadcast_state, mean
 from biomimic.learn.networks import ActorCritic
 from biomimic.learn.normalizer import RunningNormalizer
 
@@ -76,6 +77,14 @@ class PPO:
         self.learning_rate = cfg.learning_rate
         self.mirrors = None  # (observation mirror, action mirror), set for the symmetry loss
         self.noise = None  # (N, act_dim) standard-normal exploration noise, kept when correlated
+        self.world = World()  # the ranks this learner's gradients are averaged over (learn/distributed.py)
+
+    def join(self, world: World) -> None:
+        """Train data-parallel over `world`: rank 0's parameters and normalizer on every rank now,
+        gradients, KL and normalizer statistics averaged from here on."""
+        self.world = world
+        broadcast_state(self.agent, world)
+        broadcast_state(self.normalizer, world)
 
     def set_mirrors(self, obs_mirror, act_mirror) -> None:
         self.mirrors = (obs_mirror, act_mirror)
@@ -179,6 +188,7 @@ class PPO:
                     stats["symmetry_loss"] = stats.get("symmetry_loss", 0.0) + symmetry.item()
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
+                average_gradients(self.agent, self.world)
                 torch.nn.utils.clip_grad_norm_(self.agent.parameters(), cfg.max_grad_norm)
                 self.optimizer.step()
                 with torch.no_grad():
@@ -190,6 +200,7 @@ class PPO:
                     stats["clip_fraction"] += ((ratio - 1).abs() > cfg.clip).float().mean().item()
                 updates += 1
                 if cfg.lr_schedule == "adaptive":
+                    approx_kl = mean(approx_kl, self.world)  # every rank adapts alike
                     if approx_kl > 2.0 * cfg.desired_kl:
                         self.learning_rate = max(1e-5, self.learning_rate / 1.5)
                     elif 0.0 < approx_kl < cfg.desired_kl / 2.0:

@@ -9,6 +9,7 @@ first checkpoint starts over from step 0. Environments restart from fresh refere
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import sys
@@ -23,6 +24,7 @@ from tqdm import tqdm
 from biomimic import runs
 from biomimic.errors import CheckpointError, ConfigError
 from biomimic.faults import crash_point
+from biomimic.learn.distributed import agree, init_world
 from biomimic.learn.groups import PolicyGroup, saved_groups
 from biomimic.learn.ppo import PPO, PPOConfig, Rollout
 from biomimic.learn.widen import widen_inputs
@@ -69,6 +71,14 @@ class Trainer:
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, resume_from: dict | None = None, task: VecTask | None = None):
         check_train_config(cfg)
+        given = cfg  # what config.json records (a rank's seed and thread share are not settings)
+        self.world = init_world(cfg.task.device)
+        if self.world.size > 1:  # each rank its own episodes, and its share of the machine's cores
+            cores = os.cpu_count() or 1
+            task_cfg = dataclasses.replace(
+                cfg.task, seed=cfg.task.seed + self.world.rank, nthread=self.world.share(cfg.task.nthread or cores)
+            )
+            cfg = dataclasses.replace(cfg, task=task_cfg, torch_threads=self.world.share(cfg.torch_threads or cores))
         torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)
         self.cfg = cfg
         self.run_dir = run_dir
@@ -96,12 +106,18 @@ class Trainer:
                 self.groups[agent].ppo.load_state_dict(saved["ppo"])
             self.global_step, self.iteration = state["global_step"], state["iteration"]
             runs.restore_rng_state(state["rng"])
-        else:
-            runs.write_config(run_dir, cfg)
-        runs.trim_metrics(run_dir, self.global_step)  # rows past the checkpoint would repeat
-        from torch.utils.tensorboard import SummaryWriter
+            if self.world.size > 1:  # rank 0's saved stream: each rank draws its own noise from here on
+                torch.manual_seed(cfg.task.seed * 1_000_003 + self.global_step)
+        elif self.world.main:
+            runs.write_config(run_dir, given)
+        for group in self.groups.values():
+            group.ppo.join(self.world)
+        self.writer = None
+        if self.world.main:
+            runs.trim_metrics(run_dir, self.global_step)  # rows past the checkpoint would repeat
+            from torch.utils.tensorboard import SummaryWriter
 
-        self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=self.global_step)
+            self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=self.global_step)
 
     def _new_group(self, agent: str) -> PolicyGroup:
         layout, act_dim = self.task.obs_layouts[agent], self.task.act_dims[agent]
@@ -168,7 +184,10 @@ class Trainer:
             "rng": runs.rng_state(),
         }
 
-    def checkpoint(self) -> Path:
+    def checkpoint(self) -> Path | None:
+        """The run's checkpoint (rank 0 writes it; the other ranks hold the same parameters)."""
+        if not self.world.main:
+            return None
         return runs.save_checkpoint(self.run_dir, self.checkpoint_state(), self.global_step)
 
     def _collect(self, obs: dict[str, torch.Tensor], stats: dict):
@@ -213,7 +232,7 @@ class Trainer:
             for t, truncated, final in finals[agent]:  # an episode did not fail: bootstrap from the value it had left
                 data["rewards"][t] += cfg.gamma * truncated * group.ppo.normalized_value(final)
             if cfg.normalize_obs and not group.frozen:
-                group.ppo.normalizer.update(torch.cat(raw_obs[agent]))
+                group.ppo.normalizer.update(torch.cat(raw_obs[agent]), self.world)
             rollouts[agent] = Rollout(**data)
             last_values[agent] = group.ppo.value(obs[agent])
         return rollouts, obs, last_values
@@ -241,13 +260,13 @@ class Trainer:
 
     def train(self) -> Path:
         cfg = self.cfg
-        steps_per_iter = cfg.ppo.rollout_steps * self.task.num_envs
+        steps_per_iter = cfg.ppo.rollout_steps * self.task.num_envs * self.world.size  # every rank's
         obs = self.task.reset()
         bar = tqdm(
             total=cfg.ppo.total_steps,
             initial=self.global_step,
             unit="step",
-            disable=not cfg.progress,
+            disable=not (cfg.progress and self.world.main),
             dynamic_ncols=True,
             desc=self.run_dir.name,
         )
@@ -266,7 +285,8 @@ class Trainer:
                 self.checkpoint()
                 crash_point("checkpointed")
         bar.close()
-        self.writer.close()
+        if self.writer is not None:
+            self.writer.close()
         return self.run_dir
 
     def _metrics(self, stats, losses, rollouts, steps, collect_s, total_s) -> dict:
@@ -295,6 +315,9 @@ class Trainer:
         return row
 
     def _log(self, row: dict) -> None:
+        """Rank 0's episodes and losses (the others' are alike and not written)."""
+        if not self.world.main:
+            return
         for key, value in row.items():
             if key not in ("step", "iteration"):
                 self.writer.add_scalar(key, value, self.global_step)
@@ -335,18 +358,21 @@ def _say(message: str) -> None:
 
 def train(cfg: TrainConfig) -> Path:
     """A new run. A folder that holds a complete checkpoint is refused (resume it instead); one
-    killed before its first checkpoint is started over."""
+    killed before its first checkpoint is started over. Under `torchrun` every rank trains and
+    rank 0 writes (`learn/distributed.py`)."""
     cfg = dataclasses.replace(cfg, task=recipe_config(cfg.task))  # what config.json records: the recipe's own class
     check_train_config(cfg)
     if cfg.init_from:  # a bad starting policy fails before a folder is made or a task built
         runs.load_checkpoint(runs.resolve_run(cfg.init_from))
-    run_dir = Path(cfg.runs_dir) / (cfg.run_name or default_run_name(cfg))
+    world = init_world(cfg.task.device)
+    run_dir = Path(cfg.runs_dir) / agree(cfg.run_name or default_run_name(cfg), world)
     crash_point("start")
-    with runs.RunLock(run_dir):
+    with runs.RunLock(run_dir) if world.main else contextlib.nullcontext():
         crash_point("locked")
-        if runs.has_checkpoint(run_dir):
+        if runs.has_checkpoint(run_dir):  # every rank reads the same folder: the same answer
             raise CheckpointError(f"{run_dir} already holds a run; use --resume {run_dir} or another --run-name")
-        _say(f"run folder: {run_dir}; building the {cfg.task.body} task with {cfg.task.num_envs} environments ...")
+        if world.main:
+            _say(f"run folder: {run_dir}; building the {cfg.task.body} task with {cfg.task.num_envs} environments ...")
         return Trainer(cfg, run_dir).train()
 
 
@@ -358,10 +384,12 @@ def resume(run_dir: Path, total_steps: int | None = None) -> Path:
     if total_steps is not None:
         cfg.ppo.total_steps = total_steps
     crash_point("start")
-    with runs.RunLock(run_dir):
+    world = init_world(cfg.task.device)
+    with runs.RunLock(run_dir) if world.main else contextlib.nullcontext():
         crash_point("locked")
         state = runs.newest_checkpoint(run_dir)
         step = state["global_step"] if state is not None else 0
-        where = f"step {step:,}" if state is not None else "step 0 (no complete checkpoint yet)"
-        _say(f"resuming {run_dir} from {where}; building the {cfg.task.body} task ...")
+        if world.main:
+            where = f"step {step:,}" if state is not None else "step 0 (no complete checkpoint yet)"
+            _say(f"resuming {run_dir} from {where}; building the {cfg.task.body} task ...")
         return Trainer(cfg, run_dir, resume_from=state).train()
