@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from biomimic.errors import ConfigError
 from biomimic.sim.factory import BACKENDS, make_simulator
 
 
@@ -13,8 +14,14 @@ def _poison_cpu(sim, env: int) -> None:
     sim._qvel[env, 8] = np.nan  # what a diverging integration leaves behind
 
 
+def _poison_warp(sim, env: int) -> None:
+    sim._qvel[env, 8] = float("nan")
+
+
 # Each backend's way to make one environment's state diverge (its arrays are its own).
-POISON = {"mujoco_cpu": _poison_cpu}
+POISON = {"mujoco_cpu": _poison_cpu, "mujoco_warp": _poison_warp}
+# Whether a backend gives each world its own terrain heights (MuJoCo Warp shares height fields).
+HEIGHT_VARIANTS = {"mujoco_cpu": True, "mujoco_warp": False}
 
 
 @pytest.fixture(params=BACKENDS)
@@ -144,6 +151,10 @@ def test_ground_variants_change_only_their_environments(backend):
     heights = np.stack([np.zeros_like(terrain_heights(body.model, RoughTerrain(seed=0, flat_start=0.0))),
                         terrain_heights(body.model, RoughTerrain(seed=3, flat_start=0.0))])  # fmt: skip
     sim = _make(backend, body, 4)
+    if not HEIGHT_VARIANTS[backend]:
+        with pytest.raises(ConfigError, match="one terrain for every world"):
+            sim.set_ground_variants(GroundVariants(heights, np.array([1.0, 0.3])))
+        heights = None  # friction variants only
     sim.set_ground_variants(GroundVariants(heights, np.array([1.0, 0.3])))
     sim.assign_variants(_mask(4, [0, 1, 2, 3]), torch.tensor([0, 0, 1, 1]))
     q = torch.as_tensor(load_motion("walk", "legs22").qpos[[0, 0, 0, 0]], dtype=torch.float32)
@@ -155,3 +166,38 @@ def test_ground_variants_change_only_their_environments(backend):
     torch.testing.assert_close(s.qpos[0], s.qpos[1], rtol=0, atol=0)
     torch.testing.assert_close(s.qpos[2], s.qpos[3], rtol=0, atol=0)
     assert (s.qpos[0] - s.qpos[2]).abs().max() > 1e-3
+
+
+@pytest.mark.parametrize("name", ["legs22", "humanoid"])
+def test_warp_tracks_mujoco_c_over_a_few_control_steps(name):
+    """MuJoCo Warp (float32, on Warp's CPU device here) against MuJoCo C (float64) from the same
+    state under the same controls: joint positions within 1e-3 after 5 control steps. Random
+    excitations for the muscles; PD targets near the start pose for the humanoid (full-range
+    random targets throw it about)."""
+    from biomimic.bodies import load_body
+    from biomimic.motion.library import load_motion
+
+    body = load_body(name)
+    m = body.model
+    gen = torch.Generator().manual_seed(0)
+    if body.info.actuation == "pd":
+        # Its T-pose, joints a little off: the bundled walk's frames have the elbow 8 cm into the
+        # trunk, and a penetration resolved explosively parts the two in any float precision.
+        start = torch.as_tensor(m.qpos0, dtype=torch.float32).repeat(2, 1)
+        start[:, 7:] += 0.1 * (torch.rand(2, m.nq - 7, generator=gen) - 0.5)
+        targets = start[:, m.jnt_qposadr[m.actuator_trnid[:, 0]]]
+        ctrl = [targets + 0.1 * (torch.rand(2, m.nu, generator=gen) - 0.5) for _ in range(5)]
+    else:
+        start = torch.as_tensor(load_motion("walk", name).qpos[[5, 25]], dtype=torch.float32)
+        ctrl = [torch.rand(2, m.nu, generator=gen) for _ in range(5)]
+    states = {}
+    for backend in ("mujoco_cpu", "mujoco_warp"):
+        sim = _make(backend, body, 2, nthread=1)
+        sim.reset(_mask(2, [0, 1]), start, torch.zeros(2, body.model.nv))
+        for c in ctrl:
+            assert not sim.step(c).any()
+        states[backend] = sim.state()
+    cpu, warp = states["mujoco_cpu"], states["mujoco_warp"]
+    assert (cpu.qpos - start).abs().max() > 1e-2  # it moved
+    torch.testing.assert_close(warp.qpos, cpu.qpos, atol=1e-3, rtol=0)
+    torch.testing.assert_close(warp.site_pos, cpu.site_pos, atol=1e-3, rtol=0)

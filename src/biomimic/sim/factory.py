@@ -11,8 +11,8 @@ import numpy as np
 from biomimic.errors import ConfigError
 from biomimic.sim.base import Simulator
 
-Backend = Literal["mujoco_cpu"]
-BACKENDS: tuple[str, ...] = ("mujoco_cpu",)
+Backend = Literal["mujoco_cpu", "mujoco_warp"]
+BACKENDS: tuple[str, ...] = ("mujoco_cpu", "mujoco_warp")
 
 
 def make_simulator(
@@ -29,4 +29,8 @@ def make_simulator(
         from biomimic.sim.mujoco_cpu import MujocoCPUSimulator
 
         return MujocoCPUSimulator(model, num_envs, substeps, site_ids, nthread, device, foot_sensor_adr)
+    if backend == "mujoco_warp":  # GPU worlds, or Warp's CPU device (biomimic[gpu])
+        from biomimic.sim.mujoco_warp import MujocoWarpSimulator
+
+        return MujocoWarpSimulator(model, num_envs, substeps, site_ids, nthread, device, foot_sensor_adr)
     raise ConfigError(f"unknown simulator backend {backend!r}; available: {', '.join(BACKENDS)}")
