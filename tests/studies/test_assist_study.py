@@ -6,6 +6,7 @@ import json
 import pytest
 
 from biomimic.analysis.assist_eval import conditions, evaluate_pair
+from biomimic.analysis.plots import plot_learning_curves
 from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig, train
 from biomimic.studies.assist.ablation import AblationConfig, arm_task, run_ablation
@@ -68,7 +69,9 @@ def test_each_arm_takes_one_part_out():
 def test_evaluate_pair_plays_the_whole_clip(prior, tmp_path):
     cfg = TrainConfig(task=AssistConfig(num_envs=4, nthread=1), runs_dir=str(tmp_path), run_name="pair", ppo=TINY,
                       progress=False, init_from=str(prior))  # fmt: skip
-    result = evaluate_pair(train(cfg), episodes=2, robustness=False, baselines=False)
+    run = train(cfg)
+    result = evaluate_pair(run, episodes=2, robustness=False, baselines=False)
     row = result["conditions"]["trained dynamics"]
+    assert plot_learning_curves(run).stat().st_size > 10_000  # the pair's panels
     assert row["clip_steps"] == 174 and 0 < row["episode_length_mean"] <= 174
     assert 0 <= row["success_rate"] <= 1 and row["mpjpe_mm"] > 0

@@ -20,15 +20,24 @@ def read_metrics(run_dir: Path) -> dict[str, list[float]]:
     return {key: [float(r[key]) for r in rows] for key in rows[0]}
 
 
+TRACKING_PANELS = (
+    ("episode_length", "mean episode length (control steps)"),
+    ("step_reward", "mean tracking reward per step"),
+    ("joint_error_deg", "joint angle error (deg)"),
+    ("site_error_cm", "relative site error (cm)"),
+)
+PAIR_PANELS = (  # an assistive pair's run (tasks/assist.py)
+    ("episode_length", "mean episode length (control steps)"),
+    ("success_rate", "episodes reaching the clip's end"),
+    ("mpjpe_mm", "MPJPE, both people (mm)"),
+    ("recipient_root_height", "recipient pelvis height (m)"),
+)
+
+
 def plot_learning_curves(run_dir: Path, out: Path | None = None) -> Path:
     m = read_metrics(run_dir)
     steps = [s / 1e6 for s in m["step"]]
-    panels = [
-        ("episode_length", "mean episode length (control steps)"),
-        ("step_reward", "mean tracking reward per step"),
-        ("joint_error_deg", "joint angle error (deg)"),
-        ("site_error_cm", "relative site error (cm)"),
-    ]
+    panels = PAIR_PANELS if "mpjpe_mm" in m else TRACKING_PANELS
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
     for ax, (key, title) in zip(axes.flat, panels, strict=True):
         ax.plot(steps, m[key], lw=0.8, alpha=0.35, color="C0")
