@@ -75,3 +75,14 @@ def test_evaluate_pair_plays_the_whole_clip(prior, tmp_path):
     assert plot_learning_curves(run).stat().st_size > 10_000  # the pair's panels
     assert row["clip_steps"] == 174 and 0 < row["episode_length_mean"] <= 174
     assert 0 <= row["success_rate"] <= 1 and row["mpjpe_mm"] > 0
+
+
+def test_demo_assist_plays_the_shipped_pair_policy(tmp_path, capsys):
+    from biomimic.cli import main
+
+    out = tmp_path / "demo"
+    assert main(["demo", "assist", "--out", str(out), "--assist-episodes", "4", "--assist-video-seconds", "0.3"]) == 0
+    result = json.loads((out / "assist.json").read_text())
+    assert list(result["conditions"]) == ["trained dynamics", "recipient mass x1.2", "passive supporter"]
+    assert result["episodes"] == 4 and (out / "assist.mp4").stat().st_size > 1000
+    assert "| trained dynamics |" in capsys.readouterr().out

@@ -363,7 +363,8 @@ class AssistTask:
         for name, c in ctx.items():
             rewards[name], own = self.roles[name].recipe.reward(c)
             terms.update({f"{name}/{k}": v.mean() for k, v in own.items()})
-            terminated = terminated | self.roles[name].recipe.terminated(c)
+            if getattr(self.cfg, f"{name}_mode") == "policy":  # a baseline's passive or replayed person tracks nothing
+                terminated = terminated | self.roles[name].recipe.terminated(c)
         share = self.cfg.reward_share
         rewards["supporter"] = (1 - share) * rewards["supporter"] + share * rewards["recipient"]
         for name in ROLES:

@@ -147,13 +147,16 @@ class Demo:
     episodes: int = 4
     seconds: float = 8.0
     video_seconds: float = 3.0
+    assist_episodes: int = 16
+    """Episodes per condition of 'assist' (its clip is 5.8 s; a success rate needs more than four)."""
+    assist_video_seconds: float = 6.0
 
     def execute(self) -> None:
         if self.which == "assist":
             from biomimic.analysis.assist_eval import table
             from biomimic.studies.assist.demo import assist_demo
 
-            result, video = assist_demo(self.assist_policy, self.out, 4 * self.episodes, self.video_seconds * 2)
+            result, video = assist_demo(self.assist_policy, self.out, self.assist_episodes, self.assist_video_seconds)
             print(table(result))
             print(f"written: {self.out / 'assist.md'}, {video}")
             return

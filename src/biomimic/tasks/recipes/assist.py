@@ -98,7 +98,8 @@ class AssistConfig(ImitationConfig):
     make its episodes differ)."""
     supporter_mode: str = "policy"
     """How the supporter moves: 'policy' (its actions), 'replay' (its reference, played
-    kinematically: a baseline) or 'passive' (no joint torque: a baseline)."""
+    kinematically: a baseline) or 'passive' (no joint torque: a baseline). Only a person in
+    'policy' mode ends an episode by deviating from its reference."""
     recipient_mode: str = "policy"
     """As `supporter_mode`, for the recipient."""
 
