@@ -77,6 +77,21 @@ def test_changed_settings_redo_clips(tmp_path):
     assert [r["status"] for r in retarget_dataset(src, out, cfg, progress=False)] == ["done", "done"]
 
 
+def test_a_changed_static_trial_redoes_its_clips(tmp_path):
+    """The cache key holds the content of the files the options name, not only their paths."""
+    src = tmp_path / "src"
+    write_clips(src, "legs22", 1, seconds=0.3, fps=100.0)
+    [static] = write_clips(tmp_path / "static", "legs22", 1, seconds=0.3, fps=100.0)
+    out = tmp_path / "out"
+    cfg = DatasetConfig(workers=1)
+    cfg.source.static_trial = str(static)
+    assert [r["status"] for r in retarget_dataset(src, out, cfg, progress=False)] == ["done"]
+    assert [r["status"] for r in retarget_dataset(src, out, cfg, progress=False)] == ["cached"]
+    [rewritten] = write_clips(tmp_path / "other", "legs22", 1, seconds=0.3, fps=100.0, seed=1)
+    static.write_bytes(rewritten.read_bytes())
+    assert [r["status"] for r in retarget_dataset(src, out, cfg, progress=False)] == ["done"]
+
+
 def test_a_folder_of_mixed_formats(tmp_path):
     """AMASS and two-person SMPL-X (with generated model files), OpenSim and CSV clips side by side."""
     import numpy as np

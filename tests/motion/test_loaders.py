@@ -1,8 +1,10 @@
 """Each loader on files the tests write themselves, with known answers, and malformed files."""
 
+import mujoco
 import numpy as np
 import pytest
 
+from biomimic.bodies import load_body
 from biomimic.errors import MotionFormatError
 from biomimic.motion.bvh import load_bvh
 from biomimic.motion.c3d import load_c3d
@@ -449,3 +451,56 @@ def test_a_duplicate_c3d_label_leaves_the_other_markers_usable(tmp_path):
     assert m.combine({"pelvis": ["RASI", "SACR"]}).num_frames == 5  # a map without LASI works
     with pytest.raises(MotionFormatError, match=r"several points are labelled 'LASI' \(LASI#1, LASI#2\)"):
         m.combine({"hip": ["LASI"]})
+
+
+def test_opensim_trunk_and_arms_reach_myofullbody(tmp_path):
+    """Issue 16 item 7: the Rajagopal / gait2392 back and shoulder coordinates drive MyoFullBody's
+    lumbar and shoulder joints (other names, another parameterization), checked on the body's own
+    geometry: the torso turns 20 degrees forward in the pelvis, the right upper arm points where
+    60 degrees of flexion and 20 of abduction put it, the left 30 degrees forward."""
+    from biomimic.motion.joint_angles import opensim_to_world
+    from biomimic.motion.kinematics import axis_rotation
+
+    body = load_body("myofullbody")
+    model = body.model
+    cols = {"lumbar_extension": -20.0, "arm_flex_r": 60.0, "arm_add_r": -20.0, "arm_flex_l": 30.0,
+            "wrist_flex_r": 30.0, "wrist_dev_l": 15.0}  # fmt: skip
+    path = tmp_path / "rajagopal.mot"
+    path.write_text(
+        "Coordinates\nversion=1\ninDegrees=yes\nendheader\ntime\t" + "\t".join(cols) + "\n"
+        + "".join(f"{t / 100:.2f}\t" + "\t".join(str(v) for v in cols.values()) + "\n" for t in range(5))
+    )  # fmt: skip
+    motion = load_opensim(path, body)
+    assert motion.metadata["dropped_columns"] == [] and set(cols) <= set(motion.metadata["mapped_columns"])
+    data = mujoco.MjData(model)
+
+    def frames(qpos):
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        names = [n for n, _ in body.info.mimic_sites]
+        site = {n: data.site_xpos[body.mimic_site_ids[names.index(n)]].copy() for n in names}
+        rot = {b: data.xmat[model.body(b).id].reshape(3, 3).copy() for b in ("sacrum", "torso", "thorax")}
+        return site, rot
+
+    rest_site, rest_rot = frames(model.qpos0)
+    site, rot = frames(motion.qpos[2])
+    turn = (rest_rot["sacrum"].T @ rest_rot["torso"]) @ (rot["sacrum"].T @ rot["torso"]).T
+    assert np.degrees(np.arccos(np.clip((np.trace(turn) - 1) / 2, -1, 1))) == pytest.approx(20, abs=1)
+    W = opensim_to_world(body.info.forward_axis)
+    deg = np.radians
+    for side, osim in (
+        ("r", axis_rotation(2, deg(60)) @ axis_rotation(0, deg(-20))),
+        ("l", axis_rotation(2, deg(30))),
+    ):
+        rest = rest_site[f"mimic_elbow_{side}"] - rest_site[f"mimic_shoulder_{side}"]
+        now = site[f"mimic_elbow_{side}"] - site[f"mimic_shoulder_{side}"]
+        # The torso's own turn carries the arm with it: compare in the thorax's frame.
+        thorax_turn = rot["thorax"] @ rest_rot["thorax"].T
+        expected = W @ osim @ W.T @ rest
+        cos = (thorax_turn.T @ now) @ expected / (np.linalg.norm(now) * np.linalg.norm(expected))
+        assert np.degrees(np.arccos(np.clip(cos, -1, 1))) < 4, side
+    forward = np.asarray(body.info.forward_axis)
+    assert (site["mimic_elbow_r"] - site["mimic_shoulder_r"]) @ forward > 0.1
+    # the wrists: by their MoBL-ARMS names (flexion_r, deviation_l), in radians
+    for column, joint in (("wrist_flex_r", "flexion_r"), ("wrist_dev_l", "deviation_l")):
+        assert motion.qpos[2, model.joint(joint).qposadr[0]] == pytest.approx(np.radians(cols[column]))

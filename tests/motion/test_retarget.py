@@ -103,7 +103,7 @@ def test_skate_fix_pins_a_sliding_stance_foot():
     noisy = MarkerSet(m.fps, m.names, m.positions + drift, None, "wandering markers")
     raw = Retargeter(body, RetargetConfig(fix_skate=False)).retarget(noisy).metadata["quality"]
     pinned = Retargeter(body).retarget(noisy).metadata["quality"]
-    assert raw["foot_skate_m_s"] > 0.05
+    assert raw["foot_skate_m_s"] > 0.03  # 1 cm at 1 Hz: up to 6 cm/s a side; the clean clip 1.2 cm/s
     assert pinned["foot_skate_m_s"] < 0.3 * raw["foot_skate_m_s"]
     assert pinned["site_rmse_m"] < raw["site_rmse_m"] + 0.005
 

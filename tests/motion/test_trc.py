@@ -118,3 +118,43 @@ def test_a_folder_manifest_gives_one_file_its_own_up_axis(tmp_path, markers):
     (src / "biomimic-sources.json").write_text('{"files": [{"match": "lab_b/*", "up-axis": "z"}]}')
     with pytest.raises(MotionFormatError, match=r"files\[0\] sets \['up-axis'\]"):
         retarget_dataset(src, tmp_path / "bad", cfg, progress=False)
+
+
+def _opensim_tutorial_markers(mk: MarkerSet) -> MarkerSet:
+    """The walk as markers named as in OpenSim's gait2354 example data, placed in pairs about
+    the joint centres (so each group's mean is the centre)."""
+    at = {n.removeprefix("mimic_"): mk.positions[:, k] for k, n in enumerate(mk.names)}
+    fwd, lat = np.array([0.0, -1.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    points = {"R.ASIS": at["pelvis"] + 0.1 * fwd - 0.12 * lat, "L.ASIS": at["pelvis"] + 0.1 * fwd + 0.12 * lat,
+              "V.Sacral": at["pelvis"] - 0.2 * fwd}  # fmt: skip
+    for side in "rl":
+        s, out = side.upper(), (-lat if side == "r" else lat)
+        points[f"{s}.Thigh.Upper"] = 2 * at[f"hip_{side}"] - points[f"{s}.ASIS"]  # the ASIS doubles as the hip's
+        points[f"{s}.Knee.Lat"] = at[f"knee_{side}"] + 0.05 * out
+        points[f"{s}.Knee.Med"] = at[f"knee_{side}"] - 0.05 * out
+        points[f"{s}.Ankle.Lat"] = at[f"ankle_{side}"] + 0.04 * out
+        points[f"{s}.Ankle.Med"] = at[f"ankle_{side}"] - 0.04 * out
+        points[f"{s}.Toe.Tip"] = at[f"toe_{side}"]
+    return MarkerSet(mk.fps, list(points), np.stack(list(points.values()), axis=1), None, "opensim names")
+
+
+def test_opensim_example_marker_names_need_no_site_map(tmp_path, legs22, walk):
+    """Issue 16 item 9: a TRC with OpenSim's example marker names (`R.ASIS`, `V.Sacral`,
+    `R.Knee.Lat`, ...) retargets with the default map, as a Plug-in Gait file does."""
+    src = tmp_path / "src"
+    src.mkdir()
+    write_trc(_opensim_tutorial_markers(site_markers(legs22, walk, with_rotations=False)), src / "walk.trc")
+    [row] = retarget_dataset(src, tmp_path / "out", DatasetConfig(workers=1, source=SourceOptions(up_axis="z")),
+                             progress=False)  # fmt: skip
+    assert row["status"] == "done", row
+    assert row["site_rmse_m"] < 0.03 and row["joint_limit_violation_rate"] == 0.0, row
+
+
+def test_a_plug_in_gait_pelvis_with_one_sacrum_marker_uses_it():
+    from biomimic.motion.site_maps import default_map
+
+    with_psis = ["LASI", "RASI", "LPSI", "RPSI", "RTHI"]
+    assert default_map("c3d", {"pelvis"}, with_psis)["pelvis"] == ["LASI", "RASI", "LPSI", "RPSI"]
+    assert default_map("c3d", {"pelvis"}, ["LASI", "RASI", "SACR"])["pelvis"] == ["LASI", "RASI", "SACR"]
+    # neither: the default group stays, and its first missing point is the error (naming --source.site-map)
+    assert default_map("c3d", {"pelvis"}, ["LASI", "RASI"])["pelvis"] == ["LASI", "RASI", "LPSI", "RPSI"]

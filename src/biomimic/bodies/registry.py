@@ -19,6 +19,33 @@ from biomimic.errors import UnknownBodyError
 
 
 @dataclass(frozen=True)
+class OpenSimRotation:
+    """OpenSim coordinates that a body turns with joints of other names and axes: three angles
+    applied in order about `axes` of the parent segment (OpenSim's x forward, y up, z right),
+    reached on the body by solving its `joints` for the orientation of `child` in `parent`."""
+
+    columns: tuple[str, str, str]
+    axes: tuple[tuple[float, float, float], ...]
+    parent: str
+    child: str
+    joints: tuple[str, ...]
+
+
+# The gait2392 / Rajagopal 2016 back joint and shoulders (left side mirrored, as those models
+# define it) onto MyoBack's lumbar joints and the MoBL-ARMS shoulder of MyoFullBody.
+_OSIM_BACK = ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+_OSIM_LEFT_SHOULDER = ((0.0, 0.0, 1.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0))
+_MYOFULLBODY_OPENSIM = (
+    OpenSimRotation(("lumbar_extension", "lumbar_bending", "lumbar_rotation"), _OSIM_BACK, "sacrum", "torso",
+                    ("flex_extension", "lat_bending", "axial_rotation")),
+    OpenSimRotation(("arm_flex_r", "arm_add_r", "arm_rot_r"), _OSIM_BACK, "thorax", "humerus_r",
+                    ("elv_angle_r", "shoulder_elv_r", "shoulder_rot_r")),
+    OpenSimRotation(("arm_flex_l", "arm_add_l", "arm_rot_l"), _OSIM_LEFT_SHOULDER, "thorax", "humerus_l",
+                    ("elv_angle_l", "shoulder_elv_l", "shoulder_rot_l")),
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
 class BodyInfo:
     """Static description of an embodiment."""
 
@@ -34,6 +61,10 @@ class BodyInfo:
     joint_groups: dict[str, tuple[str, ...]] = field(default_factory=dict)
     # Sign that maps an OpenSim coordinate (e.g. knee flexion positive) onto this model's joint.
     opensim_signs: dict[str, float] = field(default_factory=dict)
+    # OpenSim coordinate groups mapped by segment orientation rather than by name.
+    opensim_rotations: tuple[OpenSimRotation, ...] = ()
+    # OpenSim coordinates this model has under another name (the same joint, axis and sign).
+    opensim_names: dict[str, str] = field(default_factory=dict)
     control_hz: float = 100.0
     """Policy rate: a control step is round(1 / (control_hz * timestep)) physics steps."""
     actuation: str = "muscle"
@@ -176,6 +207,12 @@ BODIES: dict[str, BodyInfo] = {
             + _LEG_SITES,
             foot_sensors=(),
             joint_groups=_LEG_GROUPS,
+            opensim_rotations=_MYOFULLBODY_OPENSIM,
+            # Rajagopal 2016 took its wrist from MoBL-ARMS, the arm of MyoFullBody, renaming
+            # MoBL's `flexion` / `deviation` (same axes, same ranges of deviation).
+            opensim_names={
+                f"wrist_{c}_{s}": f"{j}_{s}" for c, j in (("flex", "flexion"), ("dev", "deviation")) for s in "rl"
+            },  # fmt: skip
         ),
         _humanoid_info(HumanoidSize()),
         BodyInfo(

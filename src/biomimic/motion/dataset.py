@@ -14,6 +14,7 @@ import csv
 import ctypes
 import dataclasses
 import fnmatch
+import functools
 import hashlib
 import io
 import json
@@ -26,6 +27,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -36,13 +38,13 @@ from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import QualityThresholds
 from biomimic.motion.retarget import RetargetConfig, Retargeter
-from biomimic.motion.site_maps import DEFAULT_MAPS, SiteMap, load_site_map
+from biomimic.motion.site_maps import SiteMap, default_map, load_site_map
 
 SOURCE_SUFFIXES = (".npz", ".bvh", ".amc", ".c3d", ".trc", ".pkl", ".mot", ".sto", ".csv")
 SUMMARY_FIELDS = (
     "clip", "status", "file", "frames", "seconds", "flagged", "joint_limit_violation_rate", "tendon_jump_rate",
-    "site_rmse_m", "ground_shift_m", "max_penetration_m", "max_floating_m", "foot_skate_m_s",
-    "max_joint_velocity_rad_s", "reasons", "error",
+    "site_rmse_m", "ground_shift_m", "max_penetration_m", "max_floating_m", "flight_frames", "foot_skate_m_s",
+    "foot_skate_samples", "max_joint_velocity_rad_s", "pelvis_tilt_deg", "reasons", "error",
 )  # fmt: skip
 
 
@@ -83,12 +85,24 @@ class SourceOptions:
     so a treadmill walk becomes the overground walk it stands for; 0: none."""
     belt_axis: str = "x"
     """The walking direction on the treadmill: 'x', '-x', 'y' or '-y' (after the up-axis turn)."""
+    static_trial: str | None = None
+    """The subject's static (standing) trial, a point file read like the clips: scale and site
+    offsets are fitted on it with the body held at its standing pose, as gait labs calibrate
+    (a folder of several subjects gives each its own in the manifest)."""
 
 
 @dataclass
 class DatasetConfig:
     body: str = "legs22"
     workers: int = 2
+    """Clips converted at once: processes on this machine, or CPUs of a local Ray instance."""
+    backend: Literal["processes", "ray"] = "processes"
+    """Where clips are converted: a process pool here, or Ray tasks (`biomimic[ray]`) on a local
+    instance or a cluster (`ray_address`); the same files, cache and summary either way."""
+    ray_address: str | None = None
+    """A running Ray cluster to join ('auto', or 'ray://HEAD:10001'); None: start a local instance
+    of `workers` CPUs. Every node needs BioMimic installed and the source and output folders at
+    the same paths (a shared filesystem)."""
     test_fraction: float = 0.1
     source: SourceOptions = field(default_factory=SourceOptions)
     retarget: RetargetConfig = field(default_factory=RetargetConfig)
@@ -96,7 +110,7 @@ class DatasetConfig:
 
     def key(self) -> str:
         """What a cached result depends on besides the source file."""
-        return json.dumps(asdict(self) | {"workers": None}, sort_keys=True)
+        return json.dumps(asdict(self) | {"workers": None, "backend": None, "ray_address": None}, sort_keys=True)
 
 
 def site_map_for(markers: MarkerSet, site_names: list[str], fmt: str, opts: SourceOptions) -> SiteMap:
@@ -105,8 +119,8 @@ def site_map_for(markers: MarkerSet, site_names: list[str], fmt: str, opts: Sour
     own = [n for n in site_names if n in markers.names]
     if len(own) >= 3:  # points already named by the body's sites (e.g. a marker set made from a body)
         return {n.removeprefix("mimic_"): [n] for n in own}
-    keys = {n.removeprefix("mimic_") for n in site_names}
-    return {k: v for k, v in DEFAULT_MAPS[fmt].items() if k in keys}  # a leg body has no arms
+    keys = {n.removeprefix("mimic_") for n in site_names}  # a leg body has no arms
+    return default_map(fmt, keys, markers.names)
 
 
 def read_markers(path: Path, opts: SourceOptions) -> tuple[list[tuple[str, MarkerSet]], str] | None:
@@ -207,12 +221,22 @@ class ClipConverter:
         if found is None:
             return [(name, self._from_joint_table(path, name))]
         sets, fmt = found
+        static = self._static_trial(opts)
         out = []
         for suffix, markers in sets:
             markers = source_window(markers, opts)
             site_map = site_map_for(markers, self.retargeter.site_names, fmt, opts)
-            out.append((name + suffix, self.retargeter.retarget(markers, site_map, name=name + suffix)))
+            motion = self.retargeter.retarget(markers, site_map, name=name + suffix, static=static)
+            out.append((name + suffix, motion))
         return out
+
+    def _static_trial(self, opts: SourceOptions) -> MarkerSet | None:
+        if opts.static_trial is None:
+            return None
+        found = read_markers(Path(opts.static_trial), opts)
+        if found is None or len(found[0]) != 1:
+            raise MotionFormatError(f"--source.static-trial {opts.static_trial}: give one person's point file")
+        return found[0][0][1]
 
     def _from_joint_table(self, path: Path, name: str) -> Motion:
         from biomimic.motion import joint_angles
@@ -239,7 +263,7 @@ class ClipConverter:
 
 
 MANIFEST = "biomimic-sources.json"
-PATH_OPTIONS = ("site_map", "smpl_model")  # relative to the manifest's folder
+PATH_OPTIONS = ("site_map", "smpl_model", "static_trial")  # relative to the manifest's folder
 
 
 def file_options(base: SourceOptions, manifest: dict, clip_path: str, where: Path) -> SourceOptions:
@@ -292,6 +316,12 @@ def find_sources(src: Path, out: Path | None = None) -> list[Path]:
 
 
 def _file_hash(path: Path) -> str:
+    stat = path.stat()
+    return _content_hash(path.resolve(), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=64)  # a folder's clips share one site map, SMPL model or static trial
+def _content_hash(path: Path, mtime_ns: int, size: int) -> str:
     h = hashlib.sha256()
     with path.open("rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -303,7 +333,7 @@ def _cache_record(out: Path, clip: str) -> Path:
     return out / ".cache" / f"{clip}.json"
 
 
-def _row(clip: str, status: str, file: str = "", motion: Motion | None = None, error: str = "") -> dict:
+def summary_row(clip: str, status: str, file: str = "", motion: Motion | None = None, error: str = "") -> dict:
     row = {k: "" for k in SUMMARY_FIELDS} | {"clip": clip, "status": status, "file": file, "error": error}
     if motion is not None:
         q = motion.metadata.get("quality", {})
@@ -318,7 +348,7 @@ def _row(clip: str, status: str, file: str = "", motion: Motion | None = None, e
 _WORKER: ClipConverter | None = None
 
 
-def _convert_job(cfg: DatasetConfig, src: str, out: str, clip: str, key: str) -> list[dict]:
+def convert_job(cfg: DatasetConfig, src: str, out: str, clip: str, key: str) -> list[dict]:
     """Worker entry point: convert, write the Motion(s), then the cache record (in that order)."""
     global _WORKER
     if _WORKER is None or _WORKER.cfg != cfg:
@@ -327,13 +357,13 @@ def _convert_job(cfg: DatasetConfig, src: str, out: str, clip: str, key: str) ->
     try:
         motions = _WORKER.convert(Path(src), clip)
     except BioMimicError as exc:
-        return [_row(clip, "error", error=str(exc))]
+        return [summary_row(clip, "error", error=str(exc))]
     except Exception as exc:  # an IK or physics failure on one clip must not stop the dataset
-        return [_row(clip, "error", error=f"{type(exc).__name__}: {exc}")]
+        return [summary_row(clip, "error", error=f"{type(exc).__name__}: {exc}")]
     rows = []
     for name, motion in motions:
         motion.save(out_dir / f"{name}.npz")
-        rows.append(_row(name, "done", f"{name}.npz", motion))
+        rows.append(summary_row(name, "done", f"{name}.npz", motion))
     record = _cache_record(out_dir, clip)
     record.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(record, json.dumps({"key": key, "rows": rows}), crash_label="cache_record")
@@ -371,7 +401,8 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
         own = dataclasses.replace(
             cfg, source=file_options(cfg.source, manifest, path.relative_to(base).as_posix(), manifest_path)
         )
-        key = hashlib.sha256((_file_hash(path) + own.key()).encode()).hexdigest()
+        named = [_file_hash(Path(f)) for f in (getattr(own.source, k) for k in PATH_OPTIONS) if f and Path(f).is_file()]
+        key = hashlib.sha256("".join([_file_hash(path), own.key(), *named]).encode()).hexdigest()
         hit = _cached(out, clip, key)
         if hit is not None:
             rows.extend(hit)
@@ -385,32 +416,53 @@ def retarget_dataset(src: Path, out: Path, cfg: DatasetConfig, progress: bool = 
         disable=not progress,
     )
     start = time.perf_counter()
-    if jobs and cfg.workers > 1:
-        # Spawned workers (a forked copy of a process holding torch/MuJoCo threads can deadlock),
-        # one BLAS thread each: the workers are the parallelism.
-        ctx = multiprocessing.get_context("spawn")
-        workers = min(cfg.workers, len(jobs))
-        with (
-            _single_threaded_children(),
-            ProcessPoolExecutor(workers, mp_context=ctx, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool,
-        ):
-            futures = {pool.submit(_convert_job, own, s, str(out), c, k): c for own, s, c, k in jobs}
-            for fut in as_completed(futures):
-                try:
-                    rows.extend(fut.result())
-                except BrokenProcessPool:  # a worker was killed or crashed: the job still reports
-                    died = "a worker process died before this clip was done (killed, or a crash); rerun to retry it"
-                    rows.append(_row(futures[fut], "error", error=died))
-                bar.update(1)
+    if jobs and cfg.backend == "ray":
+        _convert_on_ray(jobs, str(out), cfg, rows, bar)
+    elif jobs and cfg.workers > 1:
+        _convert_in_processes(jobs, str(out), cfg.workers, rows, bar)
     else:
         for own, s, c, k in jobs:
-            rows.extend(_convert_job(own, s, str(out), c, k))
+            rows.extend(convert_job(own, s, str(out), c, k))
             bar.update(1)
     bar.close()
     rows.sort(key=lambda r: r["clip"])
     write_summary(out, rows, time.perf_counter() - start)
     write_library(out, cfg.body, rows, cfg.test_fraction)
     return rows
+
+
+# What a clip whose worker died reports (the clip is retried on the next run: no cache record).
+WORKER_DIED = "a worker process died before this clip was done (killed, or a crash); rerun to retry it"
+
+
+def _convert_in_processes(jobs: list[tuple], out: str, workers: int, rows: list[dict], bar) -> None:
+    # Spawned workers (a forked copy of a process holding torch/MuJoCo threads can deadlock),
+    # one BLAS thread each: the workers are the parallelism.
+    ctx = multiprocessing.get_context("spawn")
+    workers = min(workers, len(jobs))
+    with (
+        _single_threaded_children(),
+        ProcessPoolExecutor(workers, mp_context=ctx, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool,
+    ):
+        futures = {pool.submit(convert_job, own, s, out, c, k): c for own, s, c, k in jobs}
+        for fut in as_completed(futures):
+            try:
+                rows.extend(fut.result())
+            except BrokenProcessPool:  # a worker was killed or crashed: the job still reports
+                rows.append(summary_row(futures[fut], "error", error=WORKER_DIED))
+            bar.update(1)
+
+
+def _convert_on_ray(jobs: list[tuple], out: str, cfg: DatasetConfig, rows: list[dict], bar) -> None:
+    from biomimic.motion.ray_backend import run_on_ray
+
+    tasks = [(own, s, out, c, k) for own, s, c, k in jobs]
+    for (_, _, _, clip, _), result in run_on_ray(convert_job, tasks, cfg.workers, cfg.ray_address, SINGLE_THREADED):
+        if isinstance(result, BaseException):  # the worker or its node died
+            rows.append(summary_row(clip, "error", error=f"{WORKER_DIED} ({type(result).__name__})"))
+        else:
+            rows.extend(result)
+        bar.update(1)
 
 
 def _die_with_parent(parent: int) -> None:
@@ -423,11 +475,13 @@ def _die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
+SINGLE_THREADED = {n: "1" for n in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+
+
 @contextlib.contextmanager
 def _single_threaded_children():
-    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-    saved = {n: os.environ.get(n) for n in names}
-    os.environ.update({n: "1" for n in names})
+    saved = {n: os.environ.get(n) for n in SINGLE_THREADED}
+    os.environ.update(SINGLE_THREADED)
     try:
         yield
     finally:

@@ -19,7 +19,7 @@ import numpy as np
 from biomimic.bodies.scene import Body
 from biomimic.errors import MotionFormatError
 from biomimic.motion.guard import guarded_loader
-from biomimic.motion.kinematics import SCALAR_JOINTS, apply_joint_equalities, axis_rotation
+from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, apply_joint_equalities, axis_rotation
 from biomimic.motion.motion import Motion
 
 PELVIS_ROTATIONS = ("pelvis_tilt", "pelvis_list", "pelvis_rotation")  # about OpenSim z, x, y, in order
@@ -166,10 +166,16 @@ def table_to_motion(
     qpos = np.tile(model.qpos0, (T, 1))
     signs = body.info.opensim_signs
     used, unknown = [], []
+    for group in body.info.opensim_rotations:
+        if any(c in table for c in group.columns):
+            angles = np.stack([np.asarray(table.get(c, np.zeros(T)), dtype=float) for c in group.columns], axis=1)
+            angles = np.deg2rad(angles) if in_degrees else angles
+            solve_rotation_group(model, group, angles, qpos, body.info.forward_axis)
+            used += [c for c in group.columns if c in table]
     for name, values in table.items():
-        if name == "time" or (body.free_root and name in PELVIS_ROTATIONS + PELVIS_TRANSLATIONS):
+        if name == "time" or name in used or (body.free_root and name in PELVIS_ROTATIONS + PELVIS_TRANSLATIONS):
             continue
-        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, body.info.opensim_names.get(name, name))
         if jid < 0 or int(model.jnt_type[jid]) not in SCALAR_JOINTS:
             unknown.append(name)
             continue
@@ -204,6 +210,76 @@ def table_to_motion(
     if knee_note:
         metadata["conventions"] = {"knee_flexion": knee_note}
     return Motion.from_poses(body, qpos, rate, metadata)
+
+
+def solve_rotation_group(model: mujoco.MjModel, group, angles: np.ndarray, qpos: np.ndarray, forward_axis) -> None:
+    """Set `group.joints` in `qpos` (T, nq) so that `group.child` turns in `group.parent` as the
+    OpenSim `angles` (T, 3; rad) turn it. The two models parameterize the rotation differently
+    (MyoFullBody's shoulder is a plane of elevation, an elevation and an axial rotation, with the
+    shoulder girdle coupled to them), so there is no sign table: each frame is a small
+    least-squares solve on the body's own kinematics, warm-started from the frame before."""
+    W = opensim_to_world(forward_axis)
+    joints = [model.joint(n).id for n in group.joints]
+    adr = model.jnt_qposadr[joints]
+    lo, hi = model.jnt_range[joints, 0], model.jnt_range[joints, 1]
+    parent, child = model.body(group.parent).id, model.body(group.child).id
+    couplings = JointCouplings(model)
+    data = mujoco.MjData(model)
+    pose = model.qpos0.copy()
+
+    def relative(values: np.ndarray) -> np.ndarray:
+        pose[adr] = values
+        couplings.apply(pose)
+        data.qpos[:] = pose
+        mujoco.mj_kinematics(model, data)
+        return data.xmat[parent].reshape(3, 3).T @ data.xmat[child].reshape(3, 3)
+
+    rest = relative(model.qpos0[adr])
+    P0 = data.xmat[parent].reshape(3, 3).copy()
+
+    def solve(values: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, float]:
+        for _ in range(30):  # damped Gauss-Newton on the rotation error
+            error = _rotation_error(relative(values), target)
+            jac = np.empty((3, len(values)))
+            for k in range(len(values)):
+                step = values.copy()
+                step[k] += 1e-6
+                jac[:, k] = (_rotation_error(relative(step), target) - error) / 1e-6
+            delta = -np.linalg.solve(jac.T @ jac + 1e-6 * np.eye(len(values)), jac.T @ error)
+            values = np.clip(values + delta, lo, hi)
+            if np.abs(delta).max() < 1e-8:
+                break
+        return values, float(np.linalg.norm(_rotation_error(relative(values), target)))
+
+    # Seeds across the ranges, for the first frame and wherever warm-starting fails: a shoulder at
+    # rest is singular (its plane of elevation does nothing there), so no single start serves.
+    seeds = np.stack(np.meshgrid(*[np.linspace(a, b, 5)[1:-1] for a, b in zip(lo, hi, strict=True)]), -1)
+    seeds = seeds.reshape(-1, len(adr))
+    values = model.qpos0[adr].copy()
+    for t in range(len(angles)):
+        osim = np.eye(3)
+        for axis, angle in zip(group.axes, angles[t], strict=True):
+            osim = osim @ _axis_angle(np.asarray(axis, dtype=np.float64), angle)
+        target = P0.T @ W @ osim @ W.T @ P0 @ rest  # the child in the parent, as the angles turn it
+        values, error = solve(values, target)
+        if error > np.radians(0.5):
+            values, error = min((solve(seed, target) for seed in seeds), key=lambda found: found[1])
+        qpos[t, adr] = values
+
+
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    quat, mat = np.empty(4), np.empty(9)
+    mujoco.mju_axisAngle2Quat(quat, axis, angle)
+    mujoco.mju_quat2Mat(mat, quat)
+    return mat.reshape(3, 3)
+
+
+def _rotation_error(R: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The rotation vector taking `target` to `R` (zero when they agree)."""
+    quat, vel = np.empty(4), np.empty(3)
+    mujoco.mju_mat2Quat(quat, (target.T @ R).ravel())
+    mujoco.mju_quat2Vel(vel, quat, 1.0)
+    return vel
 
 
 KNEE_COLUMNS = ("knee_angle_r", "knee_angle_l")

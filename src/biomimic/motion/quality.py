@@ -9,6 +9,9 @@ import numpy as np
 
 from biomimic.bodies.registry import independent_joints
 from biomimic.motion.kinematics import SCALAR_JOINTS, collision_geoms, finite_difference_qvel, lowest_local_point
+from biomimic.motion.signals import true_runs
+
+GRAVITY = 9.81
 
 FOOT_BODIES = {"right": ("calcn_r", "toes_r", "talus_r"), "left": ("calcn_l", "toes_l", "talus_l")}
 
@@ -142,10 +145,15 @@ class QualityThresholds:
     max_site_rmse_m: float = 0.05
     max_penetration_m: float = 0.02
     max_floating_m: float = 0.10
-    contact_height_m: float = 0.003
-    """A sole point this close to the floor is in contact (tight: a swinging toe passes within a centimetre)."""
+    stance_band_m: float = 0.02
+    """A foot whose lowest point is this close to the floor, and no higher than the other, is in
+    stance for the skate measure."""
     max_foot_skate_m_s: float = 0.1
     max_joint_velocity_rad_s: float = 30.0
+    max_pelvis_tilt_deg: float = 30.0
+    """Median forward (or backward) tilt of the pelvis from standing beyond which a clip is
+    flagged: walking keeps it within about 10 degrees; beyond 30 is a hunched or seated subject,
+    or pelvis markers the calibration read as a tilt."""
     min_upright: float = 0.5
     """Median cosine of the ankles-to-pelvis line with the vertical below which a clip is flagged:
     a body lying down for most of a clip is more often a source read with the wrong up axis."""
@@ -158,11 +166,15 @@ class RetargetQuality:
     tendon_jump_rate: float  # fraction of (frame, tendon) pairs flagged as jumps
     site_rmse_m: float  # the sites against their targets, the ground fix's vertical shift left out
     max_penetration_m: float
-    max_floating_m: float  # highest the lower foot is above the floor
-    foot_skate_m_s: float  # mean horizontal speed of a foot in contact (its slower site)
+    max_floating_m: float  # highest the lower foot is above the floor, flight phases left out
+    foot_skate_m_s: float  # median horizontal speed of a foot in stance (its slowest sole point)
     max_joint_velocity_rad_s: float
     upright: float = 1.0  # median cosine of the ankles-to-pelvis line with the vertical (targets)
     ground_shift_m: float = 0.0  # mean |vertical offset| of the sites from their targets: the ground fix's move
+    foot_skate_samples: int = 0  # (frame, foot) samples in stance the skate is the median of
+    flight_frames: int = 0  # frames of ballistic flight (running, jumping), where floating is right
+    pelvis_tilt_deg: float = 0.0  # median forward tilt of the pelvis from its standing orientation
+    hip_flexion_deg: tuple[float, float] = (0.0, 0.0)  # 5th and 95th percentiles over both hips and the clip
     flagged: bool = False
     reasons: tuple[str, ...] = ()
 
@@ -172,20 +184,50 @@ class RetargetQuality:
         return d
 
 
-def foot_skate(model: mujoco.MjModel, qpos: np.ndarray, fps: float, forward_axis, contact_height: float) -> float:
-    """Mean horizontal speed (m/s) of the heel and toe sole points while they touch the floor:
-    zero for a planted foot, whatever the rest of the body does."""
-    markers = [m for side in sole_markers(model, forward_axis).values() for m in side]
+def foot_skate(
+    model: mujoco.MjModel, qpos: np.ndarray, fps: float, forward_axis, stance_band: float
+) -> tuple[float, int]:
+    """Median horizontal speed (m/s) of a foot in stance, and how many (frame, foot) samples that
+    is. A foot is in stance while its lowest point is within `stance_band` of the floor and no
+    higher than the other foot (plus 5 mm): a band, not a razor-thin contact test, so a sole that
+    hovers a few millimetres up still counts (on some models it always does). Its speed is that of
+    its slowest heel/toe point: zero for a planted foot rolling over heel or toe."""
+    markers = sole_markers(model, forward_axis)
     data = mujoco.MjData(model)
-    pts = np.empty((qpos.shape[0], len(markers), 3))
+    count = len(markers["right"])
+    pts = np.empty((qpos.shape[0], 2, count, 3))
     for t, q in enumerate(qpos):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        for k, (b, local) in enumerate(markers):
-            pts[t, k] = data.xpos[b] + data.xmat[b].reshape(3, 3) @ local
-    speed = np.linalg.norm(np.diff(pts[..., :2], axis=0), axis=-1) * fps
-    contact = (pts[1:, :, 2] < contact_height) & (pts[:-1, :, 2] < contact_height)
-    return float(speed[contact].mean()) if contact.any() else 0.0
+        for f, side in enumerate(FOOT_BODIES):
+            for k, (b, local) in enumerate(markers[side]):
+                pts[t, f, k] = data.xpos[b] + data.xmat[b].reshape(3, 3) @ local
+    speed = (np.linalg.norm(np.diff(pts[..., :2], axis=0), axis=-1) * fps).min(axis=-1)  # (T-1, 2)
+    low = foot_heights(model, qpos)
+    stance = (low < stance_band) & (low <= low[:, ::-1] + 0.005)
+    stance = stance[1:] & stance[:-1]
+    samples = int(stance.sum())
+    return (float(np.median(speed[stance])) if samples else 0.0), samples
+
+
+def airborne_flight(root_height: np.ndarray, lower_foot: np.ndarray, fps: float, clearance: float) -> np.ndarray:
+    """(T,) frames of ballistic flight: both feet above `clearance` while the root falls with an
+    acceleration near gravity's (a parabola fitted over the span and a frame either side, between
+    0.4 g and 2 g downwards, that fits: a step up and down is not a flight). A run's or a jump's
+    flight phase, where a foot off the floor is right; a body hovering or sinking steadily is not
+    ballistic."""
+    flight = np.zeros(len(root_height), dtype=bool)
+    for a, b in true_runs(lower_foot > clearance):
+        lo, hi = max(0, a - 1), min(len(root_height), b + 1)
+        if hi - lo < 3:
+            continue
+        t = np.arange(lo, hi) / fps
+        z = root_height[lo:hi]
+        fit = np.polyfit(t, z, 2)
+        residual = np.sqrt(np.mean((np.polyval(fit, t) - z) ** 2))
+        if -2.0 * GRAVITY <= 2.0 * fit[0] <= -0.4 * GRAVITY and residual <= max(0.01, 0.15 * np.ptp(z)):
+            flight[a:b] = True
+    return flight
 
 
 def joint_limit_violation_rate(model: mujoco.MjModel, qpos: np.ndarray, tolerance: float) -> float:
@@ -248,11 +290,14 @@ def retarget_quality(
     error[..., 2] -= shift[:, None]
     rmse = float(np.sqrt(np.mean(np.sum(error**2, axis=-1))))
     penetration = floating = skate = 0.0
+    skate_samples, flight = 0, np.zeros(len(qpos), dtype=bool)
     if has_feet:
         heights = foot_heights(model, qpos)
         penetration = float(max(0.0, -heights.min()))
-        floating = float(max(0.0, heights.min(axis=1).max()))
-        skate = foot_skate(model, qpos, fps, forward_axis, th.contact_height_m)
+        lower = heights.min(axis=1)
+        flight = airborne_flight(qpos[:, 2], lower, fps, th.stance_band_m)
+        floating = float(max(0.0, lower[~flight].max(initial=0.0)))
+        skate, skate_samples = foot_skate(model, qpos, fps, forward_axis, th.stance_band_m)
     hinges = [j for j in independent_joints(model) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
     qvel = finite_difference_qvel(model, qpos, fps) if qvel is None else qvel
     q = RetargetQuality(
@@ -265,6 +310,8 @@ def retarget_quality(
         foot_skate_m_s=skate,
         max_joint_velocity_rad_s=float(np.abs(qvel[:, model.jnt_dofadr[hinges]]).max()) if hinges else 0.0,
         ground_shift_m=float(np.abs(shift).mean()),
+        foot_skate_samples=skate_samples,
+        flight_frames=int(flight.sum()),
     )
     limits = {
         "joint_limit_violation_rate": th.max_joint_limit_violation_rate,
@@ -276,7 +323,16 @@ def retarget_quality(
         "max_joint_velocity_rad_s": th.max_joint_velocity_rad_s,
     }
     q.upright = upright(targets)
+    tilt, hips = pelvis_tilt(model, qpos, forward_axis), hip_flexion(model, qpos, forward_axis)
+    q.pelvis_tilt_deg = float(np.median(tilt)) if tilt.size else 0.0
+    if hips.size:
+        q.hip_flexion_deg = tuple(float(v) for v in np.percentile(hips, [5, 95]))
     q.reasons = tuple(f"{k} {getattr(q, k):.4g} > {v:g}" for k, v in limits.items() if getattr(q, k) > v)
+    if abs(q.pelvis_tilt_deg) > th.max_pelvis_tilt_deg:
+        q.reasons += (
+            f"pelvis_tilt_deg {q.pelvis_tilt_deg:.1f} beyond +-{th.max_pelvis_tilt_deg:g} (a hunched or seated "
+            "subject, or pelvis markers off the body's sites: calibrate on a static trial, --source.static-trial)",
+        )
     if q.upright < th.min_upright:
         q.reasons += (f"upright {q.upright:.2f} < {th.min_upright:g} (lying down, or is --source.up-axis wrong?)",)
     q.flagged = bool(q.reasons)
@@ -293,3 +349,42 @@ def upright(targets) -> float:
     line = targets.positions[:, names.index("mimic_pelvis")] - targets.positions[:, ankles].mean(axis=1)
     cos = line[:, 2] / np.maximum(np.linalg.norm(line, axis=1), 1e-9)
     return float(np.median(cos))
+
+
+def pelvis_tilt(model: mujoco.MjModel, qpos: np.ndarray, forward_axis) -> np.ndarray:
+    """(T,) forward tilt (degrees; backward negative) of the free root body from its orientation
+    at qpos0 (the standing pose), measured in the subject's own heading; empty without a free root."""
+    if model.njnt == 0 or model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
+        return np.zeros(0)
+    adr = int(model.jnt_qposadr[0])
+    fwd = np.asarray(forward_axis, dtype=np.float64)
+    rel = np.empty((qpos.shape[0], 4))
+    inverse0 = np.empty(4)
+    mujoco.mju_negQuat(inverse0, model.qpos0[adr + 3 : adr + 7])
+    for t, quat in enumerate(qpos[:, adr + 3 : adr + 7]):
+        mujoco.mju_mulQuat(rel[t], quat, inverse0)
+    up, ahead = np.empty((len(rel), 3)), np.empty((len(rel), 3))
+    for t, quat in enumerate(rel):
+        mujoco.mju_rotVecQuat(up[t], np.array([0.0, 0.0, 1.0]), quat)
+        mujoco.mju_rotVecQuat(ahead[t], fwd, quat)
+    heading = ahead * [1.0, 1.0, 0.0]
+    heading /= np.maximum(np.linalg.norm(heading, axis=1, keepdims=True), 1e-9)
+    return np.degrees(np.arctan2(np.sum(up * heading, axis=1), up[:, 2]))
+
+
+def hip_flexion(model: mujoco.MjModel, qpos: np.ndarray, forward_axis) -> np.ndarray:
+    """(T, H) hip flexion in degrees (thigh forward positive) of each hip hinge turning about the
+    body's lateral axis at qpos0, whatever the model names or signs it."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    fwd = np.asarray(forward_axis, dtype=np.float64)
+    lateral = np.cross([0.0, 0.0, 1.0], fwd)
+    columns, signs = [], []
+    for j in range(model.njnt):
+        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE or "hip" not in model.joint(j).name.lower():
+            continue
+        axis = data.xaxis[j]
+        if abs(axis @ lateral) > 0.9:
+            columns.append(int(model.jnt_qposadr[j]))
+            signs.append(np.sign(np.cross(axis, [0.0, 0.0, -1.0]) @ fwd))
+    return np.degrees(qpos[:, columns] * np.array(signs)) if columns else np.zeros((qpos.shape[0], 0))

@@ -1,8 +1,9 @@
 """Retargeting: point trajectories from motion capture onto a body's mimic sites, with `mink` IK.
 
 Per clip: (1) map source points onto site keys and resample to the output rate; (2) fit the
-subject: one global scale from segment lengths, then per-site position (and rotation) offsets
-on a calibration frame; (3) solve IK frame by frame, warm-started, with position/orientation
+subject: one global scale from segment lengths, then per-site offsets (where each marker sits on
+its segment, and how the source's segment frames turn from the sites') on a calibration frame or a
+static trial; (3) solve IK frame by frame, warm-started, with position/orientation
 tasks at the sites, a posture prior, a damping task for frame-to-frame smoothness, the
 model's joint limits and its joint-equality couplings; (4) post-process contact: stance feet
 pinned in place (skating) and the root height corrected so stance feet touch the floor and no
@@ -24,7 +25,7 @@ from biomimic.errors import MotionFormatError
 from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, site_poses
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
-from biomimic.motion.quality import QualityThresholds, foot_heights, has_feet, retarget_quality
+from biomimic.motion.quality import QualityThresholds, foot_heights, has_feet, pelvis_tilt, retarget_quality
 from biomimic.motion.signals import resample_grid, smooth, true_runs
 from biomimic.motion.site_maps import SiteMap
 from biomimic.motion.stance_ik import ik_model as sole_site_model
@@ -69,7 +70,17 @@ class RetargetConfig:
     """Stop a frame when the largest joint step is below this (rad or m)."""
     fit_scale: bool = True
     fit_offsets: bool = True
-    calibration_frame: int = 0
+    calibration_frame: int | None = None
+    """Frame (at the output rate) the per-site offsets are fitted on; None: the clip's most
+    standing-like fully observed frame (legs straightest and most vertical), so a clip that
+    starts seated, crouched or mid-stride is calibrated where its pose is known best. A static
+    trial (`Retargeter.retarget(static=...)`, `--source.static-trial`) replaces it."""
+    level_pelvis: bool = True
+    """While the offsets are fitted, hold the pelvis at its standing tilt and obliquity (the
+    heading free): left free, pelvis markers that sit off the body's sites tilt the fitted pelvis,
+    and the offsets then carry that tilt, and the hips' with it, through the whole clip. Applied
+    on a static trial, and on a clip's frame where a free fit finds the pelvis within
+    `max_pelvis_tilt_deg` of level (a subject tilted further is left tilted, and flagged)."""
     fix_skate: bool = True
     fix_ground: bool = True
     stance_height: float = 0.05
@@ -82,17 +93,45 @@ class RetargetConfig:
     """Weight of a pinned sole point relative to a site target."""
 
 
+# How strongly calibration holds the pelvis level: a 1 degree tilt costs as much as 17 cm of
+# site error, so the markers cannot tilt it.
+LEVEL_PELVIS_COST = 10.0
+# How strongly a static trial holds the joints at the standing pose (the subject's, by protocol).
+STANDING_POSTURE_COST = 1.0
+
+
 @dataclass
 class Calibration:
     scale: float
-    position_offsets: np.ndarray  # (S, 3) in the root heading frame
+    position_offsets: np.ndarray  # (S, 3) marker minus site, in each site's frame
     rotation_offsets: np.ndarray | None  # (S, 3, 3)
+    frame: int | None = None  # the clip's calibration frame; None: a static trial
+    level_pelvis: bool = False
 
     def as_dict(self) -> dict:
         return {
             "scale": float(self.scale),
             "max_offset_m": float(np.linalg.norm(self.position_offsets, axis=1).max(initial=0.0)),
+            "frame": "static trial" if self.frame is None else int(self.frame),
+            "level_pelvis": self.level_pelvis,
         }
+
+
+def standing_frame(targets: MarkerSet) -> int:
+    """The frame whose legs are straightest and most vertical (hip over ankle), among the frames
+    where every target is seen: the one closest to the standing pose; 0 without leg sites."""
+    score = np.zeros(targets.num_frames)
+    legs = [[f"mimic_{j}_{side}" for j in ("hip", "knee", "ankle")] for side in ("r", "l")]
+    legs = [leg for leg in legs if all(n in targets.names for n in leg)]
+    if not legs:
+        return 0
+    for leg in legs:
+        hip, knee, ankle = (targets.positions[:, targets.index(n)] for n in leg)
+        length = np.linalg.norm(hip - ankle, axis=1)
+        straight = length / np.maximum(np.linalg.norm(hip - knee, axis=1) + np.linalg.norm(knee - ankle, axis=1), 1e-9)
+        score += straight * (hip - ankle)[:, 2] / np.maximum(length, 1e-9)
+    score[~np.isfinite(targets.positions).all(axis=(1, 2))] = -np.inf
+    return int(np.argmax(score))
 
 
 def map_to_sites(markers: MarkerSet, body: Body, site_map: SiteMap, trim_ends: bool = True) -> MarkerSet:
@@ -174,6 +213,9 @@ class Retargeter:
             else None
         )
         self.couplings = JointCouplings(ik_model)
+        self._ik_site_ids = [mujoco.mj_name2id(ik_model, mujoco.mjtObj.mjOBJ_SITE, n) for n in self.site_names]
+        self._site_pos0 = ik_model.site_pos.copy()
+        self._site_quat0 = ik_model.site_quat.copy()
         self.posture = mink.PostureTask(ik_model, cost=self.cfg.posture_cost)
         self.posture.set_target(ik_model.qpos0)
         self.damping = mink.DampingTask(ik_model, cost=self.cfg.smoothing_cost)
@@ -194,11 +236,11 @@ class Retargeter:
             for n, w in zip(names, weights, strict=True)
         ]
 
-    def _solve_frame(self, tasks, pos, rot, iterations: int, smooth: bool) -> None:
+    def _solve_frame(self, tasks, pos, rot, iterations: int, smooth: bool, priors: tuple = ()) -> None:
         for k, task in enumerate(tasks):
             R = mink.SO3.from_matrix(rot[k]) if rot is not None else mink.SO3.identity()
             task.set_target(mink.SE3.from_rotation_and_translation(R, pos[k]))
-        active = list(tasks) + [self.posture]
+        active = list(tasks) + [self.posture, *priors]
         if smooth:
             active.append(self.damping)
         if self.equality is not None:
@@ -254,7 +296,7 @@ class Retargeter:
         """(T, nq) poses tracking `targets` (named by mimic sites), warm-started frame to frame
         forwards from `start_frame` (the calibration frame) and then backwards from it. With
         `init`, each frame starts from `init[t]` instead (a second, refining pass)."""
-        c = self.cfg.calibration_frame if start_frame is None else start_frame
+        c = (self.cfg.calibration_frame or 0) if start_frame is None else start_frame
         names = targets.names
         weights = np.ones(len(names)) if weights is None else weights
         with_rot = targets.rotations is not None and self.cfg.orientation_cost > 0
@@ -296,34 +338,97 @@ class Retargeter:
             return 1.0
         return model_len / source_len
 
-    def calibrate(self, targets: MarkerSet) -> tuple[MarkerSet, Calibration]:
-        """Scale the targets to the body, then fit per-site offsets on the calibration frame:
-        what the body's sites cannot reach there is a systematic difference of skeletons."""
+    def calibrate(
+        self, targets: MarkerSet, frame: int = 0, static: MarkerSet | None = None
+    ) -> tuple[MarkerSet, Calibration]:
+        """Scale the targets to the body, then fit per-site offsets: what the body's sites cannot
+        reach is a systematic difference of skeletons (and of marker placement). Fitted on the
+        clip's `frame` with the pelvis held level, or on a `static` trial (the same sites, the
+        subject standing) with every joint held at the standing pose, as gait labs calibrate."""
         names = targets.names
-        scale = self.fit_scale(targets) if self.cfg.fit_scale else 1.0
+        self.ik_model.site_pos[:] = self._site_pos0  # the body's own sites, not the last clip's markers
+        scale = self.fit_scale(static if static is not None else targets) if self.cfg.fit_scale else 1.0
         scaled = MarkerSet(
             targets.fps, names, targets.positions * scale, targets.rotations, targets.source, targets.metadata
         )
         offsets = np.zeros((len(names), 3))
         rot_offsets = None
+        level = self.cfg.level_pelvis and self.body.free_root
         if self.cfg.fit_offsets:
-            c = self.cfg.calibration_frame
-            # Positions only: rotation offsets are measured against this solve.
-            one = MarkerSet(targets.fps, names, scaled.positions[[c, c]], None, targets.source)
-            q = self.solve(one, start_frame=0)[0]
+            if static is not None:
+                if list(static.names) != list(names):
+                    raise MotionFormatError(
+                        f"the static trial sees sites {static.names}, the clip {names}: give both the same site map"
+                    )
+                source_pos = np.nanmean(static.positions, axis=0) * scale
+                source_rot = None if static.rotations is None else static.rotations[static.num_frames // 2]
+            else:
+                source_pos = scaled.positions[frame]
+                source_rot = None if targets.rotations is None else targets.rotations[frame]
+            one = MarkerSet(targets.fps, names, np.stack([source_pos, source_pos]), None, targets.source)
+            H = self._marker_heading(one)[0]
+            standing = static is not None
+            q = self._calibration_pose(names, source_pos, None, standing)
+            # Levelled only where the free fit finds the pelvis near level (marker placement); a
+            # subject tilted further is tilted, and its report says so.
+            tilt = pelvis_tilt(self.model, q[None], self.forward_axis)
+            level = level and (standing or abs(float(tilt[0])) <= self.thresholds.max_pelvis_tilt_deg)
+            if level:
+                q = self._calibration_pose(names, source_pos, H, standing)
             ids = [self.site_ids[self.site_names.index(n)] for n in names]
             pos, mat = site_poses(self.model, q[None], np.array(ids))
-            H = self._marker_heading(one)[0]
-            offsets = (pos[0] - scaled.positions[c]) @ H  # world -> heading frame
-            if targets.rotations is not None and targets.metadata.get("frame") != SITE_FRAMES:
+            offsets = np.einsum("sji,sj->si", mat[0], source_pos - pos[0])  # world -> each site's frame
+            if source_rot is not None and targets.metadata.get("frame") != SITE_FRAMES:
                 # Source segment frames differ from the body's site frames by a fixed rotation.
-                rot_offsets = np.swapaxes(targets.rotations[c], -1, -2) @ mat[0]
-        return self._apply_offsets(scaled, offsets, rot_offsets), Calibration(scale, offsets, rot_offsets)
+                rot_offsets = np.swapaxes(source_rot, -1, -2) @ mat[0]
+        calib = Calibration(scale, offsets, rot_offsets, None if static is not None else frame, level)
+        self._place_markers(names, offsets)
+        if rot_offsets is not None:
+            scaled = MarkerSet(targets.fps, names, scaled.positions, scaled.rotations @ rot_offsets, targets.source,
+                               targets.metadata)  # fmt: skip
+        return scaled, calib
 
-    def _apply_offsets(self, targets: MarkerSet, offsets: np.ndarray, rot_offsets: np.ndarray | None) -> MarkerSet:
-        pos = targets.positions + np.einsum("tij,sj->tsi", self._marker_heading(targets), offsets)
-        rot = targets.rotations @ rot_offsets if rot_offsets is not None else targets.rotations
-        return MarkerSet(targets.fps, targets.names, pos, rot, targets.source, targets.metadata)
+    def _calibration_pose(self, names: list[str], pos: np.ndarray, heading: np.ndarray | None, standing: bool):
+        """The pose fitted to one frame's sites by position, with the pelvis level at `heading`
+        (a yaw matrix; None: free) and, for a static trial, the joints at the standing pose."""
+        priors = []
+        if heading is not None:
+            root = int(self.ik_model.jnt_bodyid[0])
+            data = mujoco.MjData(self.ik_model)
+            mujoco.mj_kinematics(self.ik_model, data)
+            level = mink.FrameTask(self.ik_model.body(root).name, "body", position_cost=0.0,
+                                   orientation_cost=LEVEL_PELVIS_COST)  # fmt: skip
+            level.set_target(mink.SE3.from_rotation(mink.SO3.from_matrix(heading @ data.xmat[root].reshape(3, 3))))
+            priors.append(level)
+        if standing:
+            posture = mink.PostureTask(self.ik_model, cost=STANDING_POSTURE_COST)
+            posture.set_target(self.ik_model.qpos0)
+            priors.append(posture)
+        tasks = self._frame_tasks(names, np.ones(len(names)), False)
+        self.configuration.update(self._initial_pose(names, pos))
+        self._solve_frame(tasks, pos, None, self.cfg.calibration_iterations, False, tuple(priors))
+        return self.configuration.q.copy()
+
+    def _place_markers(self, names: list[str], offsets: np.ndarray) -> None:
+        """Move the IK model's sites named by `names` to where the markers sit on their segments
+        (`offsets` in each site's frame), as a lab places model markers when it scales a model;
+        IK then tracks the markers with them, and the body's own sites follow the segments."""
+        for name, offset in zip(names, offsets, strict=True):
+            k = self._ik_site_ids[self.site_names.index(name)]
+            shift = np.empty(3)
+            mujoco.mju_rotVecQuat(shift, offset, self._site_quat0[k])
+            self.ik_model.site_pos[k] += shift
+            self.ik_model.site_sameframe[k] = 0  # else MuJoCo keeps a site that sat on its body's frame there
+
+    def site_targets(self, targets: MarkerSet, qpos: np.ndarray, calibration: Calibration) -> MarkerSet:
+        """Where the body's own sites are meant to be at `qpos`: each marker less its offset on
+        the segment, turned with the segment (what the quality report measures against)."""
+        if not calibration.position_offsets.any():
+            return targets
+        ids = np.array([self.site_ids[self.site_names.index(n)] for n in targets.names])
+        _, mat = site_poses(self.model, qpos, ids)
+        pos = targets.positions - np.einsum("tsij,sj->tsi", mat, calibration.position_offsets)
+        return MarkerSet(targets.fps, targets.names, pos, targets.rotations, targets.source, targets.metadata)
 
     def _marker_heading(self, targets: MarkerSet) -> np.ndarray:
         """(T, 3, 3) yaw rotations of the subject, from its left-right hip (else shoulder) line;
@@ -387,18 +492,25 @@ class Retargeter:
         return out
 
     # --- the pipeline ------------------------------------------------------------------------
-    def retarget(self, markers: MarkerSet, site_map: SiteMap | None = None, name: str = "") -> Motion:
+    def retarget(
+        self, markers: MarkerSet, site_map: SiteMap | None = None, name: str = "", static: MarkerSet | None = None
+    ) -> Motion:
         """A Motion for this body from source `markers` (already named by mimic site when
-        `site_map` is None), with calibration and quality in its metadata."""
+        `site_map` is None), with calibration and quality in its metadata; `static`, the same
+        subject's standing trial with the same points, calibrates instead of a frame of the clip."""
         sites = map_to_sites(markers, self.body, site_map) if site_map is not None else markers
         sites = resample_markers(sites, self.fps)
-        if not 0 <= self.cfg.calibration_frame < sites.num_frames:
+        frame = self.cfg.calibration_frame
+        if frame is None:
+            frame = standing_frame(sites)
+        elif not 0 <= frame < sites.num_frames:
             raise MotionFormatError(
-                f"calibration frame {self.cfg.calibration_frame} is outside the clip's {sites.num_frames} frames "
-                f"(at {self.fps:g} fps)"
+                f"calibration frame {frame} is outside the clip's {sites.num_frames} frames (at {self.fps:g} fps)"
             )
-        targets, calib = self.calibrate(sites)
-        qpos = self.solve(targets)
+        if static is not None:
+            static = map_to_sites(static, self.body, site_map) if site_map is not None else static
+        targets, calib = self.calibrate(sites, frame, static)
+        qpos = self.solve(targets, start_frame=frame)
         pin_to = targets
         if self.has_feet and self.cfg.fix_ground:
             grounded = self.fix_ground(qpos)
@@ -410,7 +522,7 @@ class Retargeter:
             qpos = grounded
         if self.has_feet and self.cfg.fix_skate:
             pinned, weights = self.pin_contacts(pin_to, qpos)
-            qpos = self.solve(pinned, weights, init=qpos)
+            qpos = self.solve(pinned, weights, init=qpos, start_frame=frame)
             if self.cfg.fix_ground:
                 qpos = self.fix_ground(qpos)
         metadata = {
@@ -426,7 +538,7 @@ class Retargeter:
         for key in ("source_frames", "belt_speed_m_s", "belt_axis"):  # what the source options changed
             if key in markers.metadata:
                 metadata[key] = markers.metadata[key]
-        return self.make_motion(qpos, targets, metadata)
+        return self.make_motion(qpos, self.site_targets(targets, qpos, calib), metadata)
 
     def make_motion(self, qpos: np.ndarray, targets: MarkerSet, metadata: dict) -> Motion:
         """A Motion at the output rate from solved poses, with the quality report (measured

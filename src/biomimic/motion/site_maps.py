@@ -82,6 +82,49 @@ ASF: SiteMap = {
 DEFAULT_MAPS = {"smpl": SMPL, "bvh": BVH, "c3d": PLUG_IN_GAIT, "asf": ASF}
 
 
+def _opensim_side(side: str) -> dict[str, list[list[str]]]:
+    s = side.upper()
+    return {
+        f"hip_{side}": [[f"{s}.ASIS", f"{s}.Thigh.Upper"]],
+        f"knee_{side}": [[f"{s}.Knee.Lat", f"{s}.Knee.Med"], [f"{s}.Knee.Lat"]],
+        f"ankle_{side}": [[f"{s}.Ankle.Lat", f"{s}.Ankle.Med"], [f"{s}.Ankle.Lat"]],
+        f"toe_{side}": [[f"{s}.Toe.Tip"]],
+        f"shoulder_{side}": [[f"{s}.Acromium"]],
+    }
+
+
+# Other names of a default map's sites, tried in order where a file lacks a point of the default
+# group: Plug-in Gait with one sacrum marker instead of the two posterior iliac spines, and the
+# marker names of OpenSim's gait2354 / gait2392 example data (`R.ASIS`, `V.Sacral`, ...).
+ALTERNATIVES: dict[str, dict[str, list[list[str]]]] = {
+    "c3d": {
+        "pelvis": [
+            ["LASI", "RASI", "SACR"],
+            ["R.ASIS", "L.ASIS", "V.Sacral"],
+            ["R.ASIS", "L.ASIS", "R.PSIS", "L.PSIS"],
+        ],
+        "torso": [["Sternum"]],
+        "head": [["Top.Head"]],
+        **_opensim_side("r"),
+        **_opensim_side("l"),
+    },
+}
+
+
+def default_map(fmt: str, keys: set[str], points: list[str]) -> SiteMap:
+    """The default map of a format family for the sites `keys`, each group the default one or,
+    where the file's `points` lack one of its names, the first alternative they hold in full."""
+    present = set(points)
+    out = {}
+    for key, group in DEFAULT_MAPS[fmt].items():
+        if key not in keys:
+            continue
+        if not present.issuperset(group):
+            group = next((alt for alt in ALTERNATIVES.get(fmt, {}).get(key, ()) if present.issuperset(alt)), group)
+        out[key] = list(group)
+    return out
+
+
 def load_site_map(path: str | Path) -> SiteMap:
     path = Path(path)
     try:

@@ -1,0 +1,118 @@
+"""Calibration against a lab's marker placement (issue 16 item 3): a static trial, a levelled
+pelvis, a standing calibration frame, and the pelvis-tilt / hip-flexion plausibility report."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from biomimic.bodies import load_body
+from biomimic.motion.dataset import ClipConverter, DatasetConfig, SourceOptions
+from biomimic.motion.kinematics import site_poses
+from biomimic.motion.library import load_motion
+from biomimic.motion.markers import MarkerSet
+from biomimic.motion.motion import Motion
+from biomimic.motion.quality import QualityThresholds, foot_heights, hip_flexion, pelvis_tilt
+from biomimic.motion.retarget import RetargetConfig, Retargeter, standing_frame
+from biomimic.motion.synthetic import site_markers, write_c3d
+
+
+def _lab_markers(body, qpos: np.ndarray, fps: float) -> MarkerSet:
+    """Markers as a lab places them, fixed in their segments off the body's joint-centre sites: a
+    sacrum marker behind and well above the pelvis site, hip markers ahead of the joint centres,
+    knee and ankle markers on the outside of the joints."""
+    fwd = np.asarray(body.info.forward_axis)
+    up = np.array([0.0, 0.0, 1.0])
+    out = np.cross(fwd, up)  # to the right
+    offsets = {
+        "mimic_pelvis": -0.06 * fwd + 0.10 * up,
+        "mimic_hip_r": 0.06 * fwd, "mimic_hip_l": 0.06 * fwd,
+        "mimic_knee_r": 0.05 * out, "mimic_knee_l": -0.05 * out,
+        "mimic_ankle_r": 0.04 * out, "mimic_ankle_l": -0.04 * out,
+    }  # fmt: skip
+    names = [n for n, _ in body.info.mimic_sites]
+    ids = np.array(body.mimic_site_ids)
+    pos, mat = site_poses(body.model, qpos, ids)
+    _, mat0 = site_poses(body.model, body.model.qpos0[None], ids)
+    for k, name in enumerate(names):
+        if name in offsets:
+            pos[:, k] += mat[:, k] @ (mat0[0, k].T @ offsets[name])
+    return MarkerSet(fps, names, pos, None, "lab markers")
+
+
+def _standing_qpos(body, frames: int) -> np.ndarray:
+    q = np.tile(body.model.qpos0, (frames, 1))
+    q[:, 2] -= foot_heights(body.model, q[:1]).min()
+    return q
+
+
+def _bias(body, source: np.ndarray, out: np.ndarray) -> tuple[float, np.ndarray]:
+    fwd = body.info.forward_axis
+    n = min(len(source), len(out))
+    tilt = pelvis_tilt(body.model, out[:n], fwd) - pelvis_tilt(body.model, source[:n], fwd)
+    hips = hip_flexion(body.model, out[:n], fwd) - hip_flexion(body.model, source[:n], fwd)
+    return float(tilt.mean()), hips.mean(axis=0)
+
+
+@pytest.fixture(scope="module")
+def legs22_walk():
+    body = load_body("legs22")
+    walk = load_motion("walk", "legs22").resample(body.control_hz, body.model)
+    return body, walk.qpos[:150]
+
+
+def test_a_static_trial_calibrates_away_the_marker_placement(legs22_walk, tmp_path):
+    """Fitted on a dynamic frame after a position-only solve, these markers bias a hip by more
+    than 5 degrees for the whole clip; a static trial (through `--source.static-trial`) leaves
+    about 1 degree on the pelvis and both hips, inside the joint limits, under 3 cm of site error."""
+    body, qpos = legs22_walk
+    fps = body.control_hz
+    walk = _lab_markers(body, qpos, fps)
+    old = Retargeter(body, RetargetConfig(calibration_frame=0, level_pelvis=False)).retarget(walk)
+    assert np.abs(_bias(body, qpos, old.qpos)[1]).max() > 5.0
+
+    clip = write_c3d(walk, tmp_path / "walk.c3d")
+    static = write_c3d(_lab_markers(body, _standing_qpos(body, 30), fps), tmp_path / "static.c3d")
+    cfg = DatasetConfig(body="legs22", source=SourceOptions(static_trial=str(static)))
+    [(name, motion)] = ClipConverter(cfg).convert(clip, "walk")
+    tilt, hips = _bias(body, qpos, motion.qpos)
+    q = motion.metadata["quality"]
+    assert abs(tilt) < 1.5 and np.abs(hips).max() < 1.5
+    assert motion.metadata["calibration"]["frame"] == "static trial"
+    assert q["joint_limit_violation_rate"] == 0.0 and q["site_rmse_m"] < 0.03
+    assert abs(q["pelvis_tilt_deg"]) < 10 and q["hip_flexion_deg"][0] < 0 < q["hip_flexion_deg"][1]
+
+
+def test_without_a_static_trial_the_pelvis_is_levelled_at_a_standing_frame(legs22_walk):
+    body, qpos = legs22_walk
+    out = Retargeter(body).retarget(_lab_markers(body, qpos, body.control_hz))
+    tilt, hips = _bias(body, qpos, out.qpos)
+    assert out.metadata["calibration"]["level_pelvis"] is True
+    assert abs(tilt) < 5.0 and np.abs(hips).max() < 5.0
+
+
+def test_the_calibration_frame_is_the_most_standing_one():
+    """A clip that rises from a deep crouch is calibrated on its standing end, not on frame 0."""
+    body = load_body("legs22")
+    qpos = _standing_qpos(body, 40)
+    for side in ("r", "l"):
+        for joint, sign in ((f"hip_flexion_{side}", 1.0), (f"knee_angle_{side}", -1.0)):
+            qpos[:, body.model.joint(joint).qposadr[0]] = sign * np.linspace(1.4, 0.0, 40)
+    markers = site_markers(body, Motion.from_poses(body, qpos, 30.0, {}), with_rotations=False)
+    assert standing_frame(markers) >= 35
+    markers.positions[-1, 0] = np.nan  # an unseen site: not a calibration frame
+    assert standing_frame(markers) == 38
+
+
+def test_a_hunched_walk_is_flagged():
+    """A walk with the pelvis pitched 57 degrees forward used to pass unflagged at a low site error."""
+    body = load_body("legs22")
+    qpos = load_motion("walk", "legs22").resample(body.control_hz, body.model).qpos[:90].copy()
+    lateral = np.cross([0.0, 0.0, 1.0], body.info.forward_axis)  # in the pelvis frame (qpos0: upright)
+    pitch = np.array([np.cos(np.radians(57) / 2), *(np.sin(np.radians(57) / 2) * lateral)])
+    for t in range(len(qpos)):
+        mujoco.mju_mulQuat(qpos[t, 3:7], qpos[t, 3:7].copy(), pitch)
+    assert np.median(pelvis_tilt(body.model, qpos, body.info.forward_axis)) == pytest.approx(57, abs=3)
+    out = Retargeter(body, RetargetConfig(fix_skate=False)).retarget(_lab_markers(body, qpos, body.control_hz))
+    q = out.metadata["quality"]
+    assert q["pelvis_tilt_deg"] > QualityThresholds().max_pelvis_tilt_deg and q["flagged"]
+    assert any(r.startswith("pelvis_tilt_deg") and "static-trial" in r for r in q["reasons"])
