@@ -77,3 +77,13 @@ def test_a_two_process_run_from_the_command_line_resumes(tmp_path):
     _torchrun("-m", "biomimic.cli", "train", "--resume", str(tmp_path / "dp"), "--total-steps", "256")
     assert load_checkpoint(tmp_path / "dp")["global_step"] == 256
     assert [int(r["step"]) for r in read_metrics(tmp_path / "dp")] == [64, 128, 192, 256]
+
+
+def test_each_rank_of_a_gpu_run_takes_its_own_card():
+    """Under `torchrun --nproc-per-node 4 ... --task.device cuda`, local rank k works on cuda:k
+    (its tensors and NCCL's collectives), not all four on cuda:0; CPU runs stay on the CPU."""
+    from biomimic.learn.distributed import rank_device
+
+    assert [rank_device("cuda", k) for k in range(4)] == ["cuda:0", "cuda:1", "cuda:2", "cuda:3"]
+    assert rank_device("cuda:0", 2) == "cuda:2"
+    assert rank_device("cpu", 3) == "cpu"

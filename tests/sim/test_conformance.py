@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from biomimic.errors import ConfigError
-from biomimic.sim.factory import BACKENDS, make_simulator
+from biomimic.sim.factory import BACKENDS, SolverConfig, make_simulator
 
 
 def _poison_cpu(sim, env: int) -> None:
@@ -32,6 +32,22 @@ def backend(request):
 def _make(backend, body, n=4, nthread=2):
     return make_simulator(backend, body.model, n, body.control_substeps, body.mimic_site_ids, body.foot_sensor_adr,
                           nthread=nthread)  # fmt: skip
+
+
+def test_solver_settings_reach_the_simulated_model(backend, legs22):
+    """Solver, iterations and line-search iterations are the simulated model's, on every backend;
+    the body's own model (shared by every task) keeps its settings."""
+    before = (int(legs22.model.opt.solver), int(legs22.model.opt.iterations))
+    solver = SolverConfig(solver="cg", iterations=7, ls_iterations=3)
+    sim = make_simulator(backend, legs22.model, 2, legs22.control_substeps, legs22.mimic_site_ids,
+                         legs22.foot_sensor_adr, nthread=2, solver=solver)  # fmt: skip
+    opt = sim.mw.opt if backend == "mujoco_warp" else sim.model.opt
+    assert (int(opt.solver), int(opt.iterations), int(opt.ls_iterations)) == (int(mujoco.mjtSolver.mjSOL_CG), 7, 3)
+    assert (int(legs22.model.opt.solver), int(legs22.model.opt.iterations)) == before
+    sim.step(torch.zeros(2, legs22.model.nu))
+    assert torch.isfinite(sim.state().qpos).all()
+    with pytest.raises(ConfigError, match="unknown solver 'pgs'"):
+        SolverConfig(solver="pgs").apply(legs22.model)
 
 
 def _rollout(backend, body, seed):

@@ -6,6 +6,7 @@ folder. Without `torchrun` (no `WORLD_SIZE` in the environment) there is one ran
 function here is a no-op.
 
     torchrun --nproc-per-node 2 -m biomimic.cli train ...     # two CPU processes (gloo)
+    torchrun --nproc-per-node 4 -m biomimic.cli train --task.device cuda ...   # four GPUs (NCCL), one each
     torchrun --nnodes 2 --node-rank 0 --rdzv-endpoint HOST:29500 --nproc-per-node 8 -m biomimic.cli train ...
 """
 
@@ -24,6 +25,8 @@ class World:
     size: int = 1
     local_rank: int = 0
     local_size: int = 1
+    device: str = "cpu"
+    """Where this rank's tensors and collectives live: the CPU (gloo), or its own GPU (NCCL)."""
 
     @property
     def main(self) -> bool:
@@ -45,10 +48,19 @@ def init_world(device: str = "cpu") -> World:
     size = int(env.get("WORLD_SIZE", "1"))
     if size == 1:
         return ONE
+    local_rank, local = int(env.get("LOCAL_RANK", 0)), int(env.get("LOCAL_WORLD_SIZE", size))
+    own = rank_device(device, local_rank)
+    if own.startswith("cuda"):
+        torch.cuda.set_device(own)  # NCCL's collectives run on the current device
     if not dist.is_initialized():
-        dist.init_process_group("nccl" if str(device).startswith("cuda") else "gloo")
-    local = int(env.get("LOCAL_WORLD_SIZE", size))
-    return World(dist.get_rank(), dist.get_world_size(), int(env.get("LOCAL_RANK", 0)), local)
+        dist.init_process_group("nccl" if own.startswith("cuda") else "gloo")
+    return World(dist.get_rank(), dist.get_world_size(), local_rank, local, own)
+
+
+def rank_device(device: str, local_rank: int) -> str:
+    """A rank's own device: the GPU of its local rank when training on GPUs (each process of a
+    node on its own card, whatever index `--task.device` names), else the CPU."""
+    return f"cuda:{local_rank}" if torch.device(device).type == "cuda" else str(device)
 
 
 def average_gradients(module: torch.nn.Module, world: World) -> None:
@@ -69,7 +81,7 @@ def mean(value: float, world: World) -> float:
     """A scalar's mean over the ranks (e.g. the approximate KL the learning rate adapts to)."""
     if world.size == 1:
         return value
-    t = torch.tensor([value], dtype=torch.float64)
+    t = torch.tensor([value], dtype=torch.float64, device=world.device)
     dist.all_reduce(t)
     return float(t) / world.size
 
@@ -79,7 +91,8 @@ def batch_moments(x: torch.Tensor, world: World) -> tuple[torch.Tensor, torch.Te
     if world.size == 1:
         return x.mean(0), x.var(0, unbiased=False), x.shape[0]
     x64 = x.double()
-    sums = torch.cat([x64.sum(0), x64.square().sum(0), torch.tensor([float(x.shape[0])], dtype=torch.float64)])
+    count = torch.tensor([float(x.shape[0])], dtype=torch.float64, device=x.device)
+    sums = torch.cat([x64.sum(0), x64.square().sum(0), count])
     dist.all_reduce(sums)
     d = x.shape[1]
     n = float(sums[-1])

@@ -76,7 +76,10 @@ class Trainer:
         if self.world.size > 1:  # each rank its own episodes, and its share of the machine's cores
             cores = os.cpu_count() or 1
             task_cfg = dataclasses.replace(
-                cfg.task, seed=cfg.task.seed + self.world.rank, nthread=self.world.share(cfg.task.nthread or cores)
+                cfg.task,
+                seed=cfg.task.seed + self.world.rank,
+                nthread=self.world.share(cfg.task.nthread or cores),
+                device=self.world.device,
             )
             cfg = dataclasses.replace(cfg, task=task_cfg, torch_threads=self.world.share(cfg.torch_threads or cores))
         torch.set_num_threads(cfg.torch_threads or os.cpu_count() or 1)

@@ -18,7 +18,7 @@ from biomimic.errors import ConfigError
 from biomimic.sim.base import DynamicsScales, GroundVariants, SimState
 
 
-def _warp():
+def import_warp():
     try:
         import mujoco_warp
         import warp
@@ -43,6 +43,11 @@ def _quat_to_mat(q: torch.Tensor) -> torch.Tensor:
     ).reshape(q.shape[:-1] + (3, 3))  # fmt: skip
 
 
+def warp_device(device: torch.device) -> str:
+    """Warp's name for a torch device ('cpu', 'cuda:0', ...)."""
+    return "cpu" if device.type == "cpu" else f"cuda:{device.index or 0}"
+
+
 class MujocoWarpSimulator:
     BATCHED = (
         "geom_friction",
@@ -65,13 +70,13 @@ class MujocoWarpSimulator:
         nconmax: int = 64,
         njmax: int = 256,
     ):
-        self.wp, self.mjw = _warp()
+        self.wp, self.mjw = import_warp()
         self.model = model
         self.num_envs = num_envs
         self.substeps = substeps
         self.control_dt = substeps * model.opt.timestep
         self.device = torch.device(device)
-        self.wp_device = "cpu" if self.device.type == "cpu" else f"cuda:{self.device.index or 0}"
+        self.wp_device = warp_device(self.device)
         self.site_ids = torch.as_tensor(np.asarray(site_ids, dtype=np.int64), device=self.device)
         self._site_root = torch.as_tensor(
             model.body_rootid[model.site_bodyid[np.asarray(site_ids)]], device=self.device

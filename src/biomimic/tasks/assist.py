@@ -415,6 +415,6 @@ def make_assist_task(cfg: AssistConfig) -> AssistTask:
     scene = pair_scene(pairs)
     sim = make_simulator(
         cfg.backend, scene.model, cfg.num_envs, scene.control_substeps, scene.site_ids, scene.foot_sensor_adr,
-        nthread=cfg.nthread, device=cfg.device,
+        nthread=cfg.nthread, device=cfg.device, solver=cfg.solver,
     )  # fmt: skip
     return AssistTask(cfg, scene, pairs, sim)

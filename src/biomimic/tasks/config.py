@@ -9,7 +9,7 @@ from typing import ClassVar
 
 from biomimic.bodies.scene import Floor, RoughTerrain
 from biomimic.errors import ConfigError
-from biomimic.sim.factory import Backend
+from biomimic.sim.factory import Backend, SolverConfig, check_device
 
 
 @dataclass
@@ -84,6 +84,8 @@ class ImitationConfig:
     """Simulator backend (`sim/factory.py`)."""
     device: str = "cpu"
     """Torch device of the simulator's state and the task's tensors."""
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    """The simulated model's constraint-solver settings (`--task.solver.solver cg`, ...)."""
     nthread: int = 0
     """MuJoCo threads (0: all cores)."""
     future_steps: tuple[int, ...] = (1, 4, 10)
@@ -136,6 +138,7 @@ def check_imitation_config(cfg: ImitationConfig) -> None:
     """Settings with no meaning, named before a scene is compiled."""
     if cfg.num_envs < 1:
         raise ConfigError(f"num_envs must be at least 1, got {cfg.num_envs}")
+    check_device(cfg.device)
     mu = cfg.friction_range
     if mu and not (len(mu) == 2 and 0 < mu[0] <= mu[1]):
         raise ConfigError(f"friction_range must be (low, high) with 0 < low <= high, got {cfg.friction_range}")

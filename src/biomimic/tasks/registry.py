@@ -32,5 +32,6 @@ def make_task(cfg: ImitationConfig) -> ImitationTask | AssistTask:
         body.foot_sensor_adr,
         nthread=cfg.nthread,
         device=cfg.device,
+        solver=cfg.solver,
     )
     return ImitationTask(cfg, body, sim)
