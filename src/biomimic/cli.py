@@ -124,6 +124,47 @@ class Render:
 
 
 @dataclass
+class View:
+    """Watch in the browser (viser; no display or GL needed on this machine): a run's policy or a
+    shipped one on several environments side by side with its reference as a ghost, a motion
+    file or bundled motion (--body), or a pair (a PairMotion file, or help_up). Muscle paths are
+    coloured by activation. Open the printed address, or forward the port from a remote machine."""
+
+    source: tyro.conf.Positional[str]
+    """A run folder or shipped policy; a Motion or PairMotion .npz; a bundled motion with --body; help_up."""
+    body: str | None = None
+    """The body of a bundled motion (e.g. walk on legs22)."""
+    envs: int = 2
+    """A policy: environments side by side."""
+    seconds: float = 10.0
+    """A policy: how long a rollout to play (looped)."""
+    seed: int = 0
+    port: int = 8080
+    host: str = "0.0.0.0"
+    serve_seconds: float = 0.0
+    """Stop after this long (0: until Ctrl+C)."""
+
+    def execute(self) -> None:
+        from biomimic.analysis.web_viewer import WebViewer, motion_playback, run_playback
+        from biomimic.runs import CONFIG, resolve_run, shipped_policies
+
+        if (Path(self.source) / CONFIG).is_file() or self.source in shipped_policies():
+            playback = run_playback(resolve_run(self.source), self.envs, self.seconds, self.seed)
+        else:
+            playback = motion_playback(self.source, self.body)
+        viewer = WebViewer(playback, self.port, self.host)
+        print(f"{playback.label}: {playback.num_copies} x {viewer.mesh_count // max(playback.num_copies, 1)} meshes, "
+              f"{playback.num_frames} frames at {playback.fps:g} fps", flush=True)  # fmt: skip
+        print(f"serving at http://localhost:{self.port} (Ctrl+C stops)", flush=True)
+        try:
+            viewer.serve(self.serve_seconds)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            viewer.close()
+
+
+@dataclass
 class ExportPolicy:
     """Copy a run's config and latest policy (no optimizer state) into a small folder that every
     run command reads, e.g. to ship it with the package."""
@@ -399,6 +440,7 @@ COMMANDS = {
     "train-assist": TrainAssist,
     "eval": Eval,
     "render": Render,
+    "view": View,
     "plot": Plot,
     "gait": Gait,
     "gait-study": GaitStudy,

@@ -56,3 +56,31 @@ def test_render_writes_a_video(run, tmp_path):
 def test_learning_curve_png(run):
     out = plot_learning_curves(run)
     assert out.is_file() and out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_video_colours_muscle_paths_by_activation():
+    """MuJoCo draws a tendon in its own fixed colour; the video (and `biomimic view`) colour a
+    muscle's path by its activation: red when fully active, blue at rest."""
+    import mujoco
+    import numpy as np
+
+    from biomimic.analysis.muscle_colors import colour_muscles, muscle_tendons
+    from biomimic.bodies import load_body
+
+    model = load_body("legs22").model
+    tendons, _ = muscle_tendons(model)
+    assert len(tendons) == 22
+
+    def tendon_rgba(level: float) -> np.ndarray:
+        data = mujoco.MjData(model)
+        data.act[:] = level
+        colour_muscles(model, data.act)
+        mujoco.mj_forward(model, data)
+        scene = mujoco.MjvScene(model, maxgeom=4000)
+        mujoco.mjv_updateScene(model, data, mujoco.MjvOption(), None, mujoco.MjvCamera(), mujoco.mjtCatBit.mjCAT_ALL,
+                               scene)  # fmt: skip
+        return np.array([g.rgba for g in scene.geoms[: scene.ngeom] if g.objtype == mujoco.mjtObj.mjOBJ_TENDON])
+
+    rest, active = tendon_rgba(0.0), tendon_rgba(1.0)
+    assert len(rest) > 20 and len(rest) == len(active)
+    assert (rest[:, 2] > rest[:, 0] + 0.5).all() and (active[:, 0] > active[:, 2] + 0.5).all()

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 import torch
 
+from biomimic.analysis.muscle_colors import colour_muscles
 from biomimic.analysis.playback import play
 from biomimic.analysis.policy import load_policy
 from biomimic.bodies import body_info
@@ -43,10 +44,7 @@ def render(
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
     camera.distance, camera.azimuth, camera.elevation = 4.5, 60.0, -15.0
-    option, perturb = mujoco.MjvOption(), mujoco.MjvPerturb()
-    if len(task.agents) > 1:  # people in contact: draw the contact forces between them
-        option.flags[mujoco.mjtVisFlag.mjVIS_CONTACTFORCE] = True
-        model.vis.map.force = 0.002  # m of arrow per N
+    option, perturb = scene_option(model, contact_forces=len(task.agents) > 1), mujoco.MjvPerturb()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     every = max(1, int(round(1.0 / task.dt / fps)))
@@ -64,6 +62,16 @@ def render(
     return out
 
 
+def scene_option(model: mujoco.MjModel, contact_forces: bool = False) -> mujoco.MjvOption:
+    """What the video draws beyond MuJoCo's defaults: for people in contact, the contact forces
+    between them."""
+    option = mujoco.MjvOption()
+    if contact_forces:
+        option.flags[mujoco.mjtVisFlag.mjVIS_CONTACTFORCE] = True
+        model.vis.map.force = 0.002  # m of arrow per N
+    return option
+
+
 def _frame(task, renderer, sim_data, ref_data, camera, option, perturb, ghost_offset: float) -> np.ndarray:
     """One image: the simulated bodies, drawn from the simulator's batched state (any backend),
     and the reference beside them as ghosts."""
@@ -71,7 +79,8 @@ def _frame(task, renderer, sim_data, ref_data, camera, option, perturb, ghost_of
     state = task.sim.state()
     sim_data.qpos[:] = state.qpos[0].double().numpy()
     if model.na:
-        sim_data.act[:] = state.act[0].double().numpy()  # muscles are coloured by activation
+        sim_data.act[:] = state.act[0].double().numpy()
+        colour_muscles(model, sim_data.act)
     mujoco.mj_forward(model, sim_data)
     ref_data.qpos[:] = task.reference_qpos()[0].numpy()
     for r in task.root_qpos:
@@ -80,7 +89,7 @@ def _frame(task, renderer, sim_data, ref_data, camera, option, perturb, ghost_of
         roots = np.mean([sim_data.qpos[r : r + 3] for r in task.root_qpos], axis=0)
         camera.lookat[:] = roots + np.array([0.0, ghost_offset / 2, -0.2])
     mujoco.mj_kinematics(model, ref_data)
-    renderer.update_scene(sim_data, camera=camera)
+    renderer.update_scene(sim_data, camera=camera, scene_option=option)
     scene = renderer.scene
     # Software GL: shadows and reflections would triple the time per frame.
     scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
