@@ -165,6 +165,25 @@ class View:
 
 
 @dataclass
+class TransferArms:
+    """The arms of whole-body Motions (e.g. the bundled CMU clips on the humanoid) onto a body
+    with a fixed trunk (bimanual), as the trunk sees them: Motions, a quality summary and a
+    motion library in OUT."""
+
+    sources: tyro.conf.Positional[tuple[Path, ...]]
+    body: str = "bimanual"
+    out: Path = Path("arms")
+
+    def execute(self) -> None:
+        from biomimic.motion.arm_transfer import transfer_arms
+        from biomimic.motion.dataset import format_summary
+
+        rows = transfer_arms(list(self.sources), self.body, self.out)
+        print(format_summary(rows))
+        print(f"written: {self.out / 'library.json'}")
+
+
+@dataclass
 class ExportPolicy:
     """Copy a run's config and latest policy (no optimizer state) into a small folder that every
     run command reads, e.g. to ship it with the package."""
@@ -453,6 +472,7 @@ COMMANDS = {
     "build-walk": BuildWalk,
     "retarget": Retarget,
     "retarget-pair": RetargetPair,
+    "transfer-arms": TransferArms,
     "make-help-up": MakeHelpUp,
     "make-clips": MakeClips,
     "retarget-ablation": RetargetAblation,

@@ -90,6 +90,19 @@ def test_without_a_static_trial_the_pelvis_is_levelled_at_a_standing_frame(legs2
     assert abs(tilt) < 5.0 and np.abs(hips).max() < 5.0
 
 
+def test_the_full_body_with_lab_markers_keeps_its_pelvis_and_hips():
+    """The same lab-style markers on MyoFullBody's legs (its trunk, head and arms at their sites):
+    the levelled standing-frame calibration keeps pelvis and hips within 5 degrees, 0 % limit
+    violations, site RMSE under 4 cm."""
+    body = load_body("myofullbody")
+    qpos = load_motion("walk", "myofullbody").resample(body.control_hz, body.model).qpos[:60]
+    out = Retargeter(body).retarget(_lab_markers(body, qpos, body.control_hz))
+    tilt, hips = _bias(body, qpos, out.qpos)
+    q = out.metadata["quality"]
+    assert abs(tilt) < 5.0 and np.abs(hips).max() < 5.0
+    assert q["joint_limit_violation_rate"] == 0.0 and q["site_rmse_m"] < 0.04
+
+
 def test_the_calibration_frame_is_the_most_standing_one():
     """A clip that rises from a deep crouch is calibrated on its standing end, not on frame 0."""
     body = load_body("legs22")

@@ -21,10 +21,11 @@ BUNDLED = {
     "myolegs": "myolegs_walk.npz",
     "myofullbody": "myofullbody_walk.npz",
     "humanoid": "humanoid_cmu/02_02.npz",  # CMU's walk (subject 2), not a cyclic gait
+    "bimanual": "bimanual_cmu/111_18.npz",  # the arms of CMU's pick up (subject 111)
 }
 # Bundled motion libraries, by name: CMU motion capture retargeted onto the default humanoid
-# (walk, get up from a chair twice, pick up; NOTICE.md).
-BUNDLED_LIBRARIES = {("cmu", "humanoid"): "humanoid_cmu"}
+# (walk, get up from a chair twice, pick up), and its arms onto bimanual (NOTICE.md).
+BUNDLED_LIBRARIES = {("cmu", "humanoid"): "humanoid_cmu", ("cmu", "bimanual"): "bimanual_cmu"}
 MANIFEST = "library.json"
 SPLITS = ("train", "test", "all")
 
@@ -79,7 +80,7 @@ def library_files(folder: Path, split: str) -> list[Path]:
 
 def load_motions(source: str, body: str, split: str = "train") -> list[Motion]:
     """One motion (a file or 'walk') or every clip of a library folder's `split` ('cmu': the
-    bundled CMU clips of the humanoid)."""
+    bundled CMU clips of the humanoid, or their arms on bimanual)."""
     path = Path(source)
     if (source, body) in BUNDLED_LIBRARIES:
         path = Path(str(files("biomimic.motion.data") / BUNDLED_LIBRARIES[(source, body)]))
