@@ -52,6 +52,14 @@ def test_the_scene_holds_every_visible_geom_of_a_motion_a_policy_and_a_pair():
         assert viewer.mesh_count == len(visible_geoms(pair.model)) and len(names) >= 3  # two people and the seat
     finally:
         viewer.close()
+    pair_run = run_playback(shipped_policy("help-up"), copies=1, seconds=0.1)  # both agents' policies
+    assert pair_run.model.nq == pair.model.nq and pair_run.ghost.shape == pair_run.qpos.shape
+    viewer = WebViewer(pair_run, port=_free_port())
+    try:
+        world = sum(int(pair.model.geom_bodyid[g]) == 0 for g in visible_geoms(pair.model))
+        assert viewer.mesh_count == 2 * len(visible_geoms(pair.model)) - world
+    finally:
+        viewer.close()
 
 
 def test_chromium_loads_the_viewer_and_renders_the_body(tmp_path):

@@ -431,8 +431,8 @@ class Retargeter:
         return MarkerSet(targets.fps, targets.names, pos, targets.rotations, targets.source, targets.metadata)
 
     def _marker_heading(self, targets: MarkerSet) -> np.ndarray:
-        """(T, 3, 3) yaw rotations of the subject, from its left-right hip (else shoulder) line;
-        site offsets live in this frame so that they turn with the subject."""
+        """(T, 3, 3) yaw rotations of the subject, from its left-right hip (else shoulder) line:
+        the heading the level pelvis of the calibration keeps."""
         T = targets.num_frames
         left0 = np.cross(np.array([0.0, 0.0, 1.0]), self.forward_axis)  # the body's left at qpos0
         for left, right in (("mimic_hip_l", "mimic_hip_r"), ("mimic_shoulder_l", "mimic_shoulder_r")):
