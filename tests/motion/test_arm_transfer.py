@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from biomimic.bodies import load_body
+from biomimic.errors import MotionFormatError
 from biomimic.motion.arm_transfer import ARM_SITES, arms_onto_fixed_trunk
 from biomimic.motion.library import bundled_motion_path, load_motion
 from biomimic.motion.motion import Motion
@@ -59,3 +60,11 @@ def test_the_bundled_arm_library_is_clean_and_tracks_the_sites():
         quality = Motion.load(library / f"{clip}.npz").metadata["quality"]
         assert quality["joint_limit_violation_rate"] == 0.0 and quality["site_rmse_m"] < 0.03, (clip, quality)
     assert load_motion("walk", "bimanual").metadata["name"] == "111_18"  # the body's bundled motion: the pick up
+
+
+def test_what_cannot_be_transferred_is_named():
+    humanoid_walk = load_motion(str(bundled_motion_path("humanoid")), "humanoid")
+    with pytest.raises(MotionFormatError, match="body 'legs22' has no mimic_shoulder_r"):
+        arms_onto_fixed_trunk(humanoid_walk, load_body("legs22"))
+    with pytest.raises(MotionFormatError, match="'bimanual' has a fixed trunk already"):
+        arms_onto_fixed_trunk(load_motion("walk", "bimanual"), load_body("bimanual"))

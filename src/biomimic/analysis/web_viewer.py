@@ -192,7 +192,7 @@ class WebViewer:
         self.server = viser.ViserServer(host=host, port=port, label=f"BioMimic: {pb.label}")
         self.server.scene.set_up_direction("+z")
         self.offsets = np.array([[0.0, k * spacing, 0.0] for k in range(pb.num_copies)])
-        self.geoms = visible_geoms(model)
+        self.meshes = {g: mesh for g in visible_geoms(model) if (mesh := _trimesh(model, g)) is not None}
         self.muscle_tendons, self.tendon_act = muscle_tendons(model)
         self.server.scene.add_grid("/floor", width=20.0, height=20.0, position=(0.0, 0.0, 0.0))
         self.bodies: dict[str, dict[int, object]] = {}  # copy root -> body id -> its frame handle
@@ -235,10 +235,9 @@ class WebViewer:
         scene.add_frame(root, show_axes=False, position=tuple(offset))
         rgba = _rgba(m)
         frames: dict[int, object] = {}
-        for g in self.geoms:
+        for g, mesh in self.meshes.items():
             b = int(m.geom_bodyid[g])
-            mesh = None if (tint and b == 0) else _trimesh(m, g)
-            if mesh is None:
+            if tint and b == 0:  # a ghost of the people, not of the seat
                 continue
             if b != 0 and b not in frames:
                 frames[b] = scene.add_frame(f"{root}/body{b}", show_axes=False)
