@@ -7,6 +7,7 @@ from pathlib import Path
 
 import torch
 
+from biomimic.bodies import body_info
 from biomimic.learn.groups import load_groups
 from biomimic.learn.ppo import PPO
 from biomimic.learn.train import TrainConfig, load_run_config
@@ -29,3 +30,9 @@ def load_policy(
     policies = load_groups(state, task, cfg.ppo, str(run_dir))
     torch.set_num_threads(1)  # playback: small tensors beside the physics threads (sim/threads.py)
     return cfg, task, policies
+
+
+def control_hz(run_dir: Path) -> float:
+    """A run's policy rate, from its config alone (100 Hz muscles, 30 Hz PD): episode lengths in
+    steps are known before the task is built."""
+    return body_info(load_run_config(Path(run_dir)).task.body).control_hz

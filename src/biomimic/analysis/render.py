@@ -11,10 +11,8 @@ import torch
 
 from biomimic.analysis.muscle_colors import colour_muscles
 from biomimic.analysis.playback import play
-from biomimic.analysis.policy import load_policy
-from biomimic.bodies import body_info
+from biomimic.analysis.policy import control_hz, load_policy
 from biomimic.errors import BioMimicError
-from biomimic.learn.train import load_run_config
 
 
 def render(
@@ -30,8 +28,7 @@ def render(
     progress: bool = True,
 ) -> Path:
     """`fps` frames per second of video; the policy runs at the control rate in between."""
-    control_hz = body_info(load_run_config(Path(run_dir)).task.body).control_hz  # 100 Hz muscles, 30 Hz PD
-    steps = int(round(seconds * control_hz))
+    steps = int(round(seconds * control_hz(run_dir)))
     _, task, policies = load_policy(Path(run_dir), 1, steps, seed, checkpoint)
     model = task.model
     try:

@@ -85,10 +85,9 @@ def motion_playback(source: str, body: str | None = None) -> Playback:
 def run_playback(run: Path, copies: int = 1, seconds: float = 10.0, seed: int = 0) -> Playback:
     """A run's policy (deterministic) on `copies` environments for `seconds`, with the reference."""
     from biomimic.analysis.playback import play
-    from biomimic.analysis.policy import load_policy
+    from biomimic.analysis.policy import control_hz, load_policy
 
-    probe = load_policy(run, copies, 1, seed)[1]
-    steps = max(1, int(round(seconds / probe.dt)))
+    steps = max(1, int(round(seconds * control_hz(run))))
     _, task, policies = load_policy(run, copies, steps, seed)
     obs = task.reset(torch.zeros(copies, dtype=torch.long)) if len(task.agents) > 1 else task.reset()
     qpos, act, ghost = [], [], []
