@@ -17,7 +17,7 @@ from biomimic.motion.ablation import AblationConfig
 from biomimic.motion.benchmark import RetargetBenchConfig
 from biomimic.motion.dataset import DatasetConfig, SourceOptions
 from biomimic.studies.assist.cli import AssistAblation, AssistTrainConfig, Distill
-from biomimic.studies.gait.cli import Demo, Gait, GaitStudy, TrainGait
+from biomimic.studies.gait.cli import Demo, Gait, GaitStudy, TrainGait, Validate
 
 
 @dataclass
@@ -463,6 +463,7 @@ COMMANDS = {
     "plot": Plot,
     "gait": Gait,
     "gait-study": GaitStudy,
+    "validate": Validate,
     "demo": Demo,
     "export-policy": ExportPolicy,
     "bodies": Bodies,

@@ -26,8 +26,11 @@ def render(
     seed: int = 0,
     checkpoint: str = "latest.pt",
     progress: bool = True,
+    start_frame: int | None = None,
 ) -> Path:
-    """`fps` frames per second of video; the policy runs at the control rate in between."""
+    """`fps` frames per second of video; the policy runs at the control rate in between. The
+    episode starts at reference frame `start_frame` (default: a pair from its clip's start, one
+    body from a seeded phase)."""
     steps = int(round(seconds * control_hz(run_dir)))
     _, task, policies = load_policy(Path(run_dir), 1, steps, seed, checkpoint)
     model = task.model
@@ -49,8 +52,9 @@ def render(
     with imageio.get_writer(
         out, fps=round(1.0 / task.dt / every), codec="libx264", quality=7, macro_block_size=8
     ) as writer:
-        # A pair plays its clip from the start (the help-up from seated); one body from a seeded phase.
-        obs = task.reset(torch.zeros(1, dtype=torch.long)) if len(task.agents) > 1 else task.reset()
+        if start_frame is None and len(task.agents) > 1:
+            start_frame = 0  # a pair plays its clip from the start (the help-up from seated)
+        obs = task.reset(None if start_frame is None else torch.tensor([start_frame], dtype=torch.long))
         writer.append_data(draw())
         for step in play(task, policies, obs, steps - 1, progress, "render"):
             if (step.index + 1) % every == 0:

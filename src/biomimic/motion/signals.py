@@ -37,3 +37,13 @@ def resample_grid(num_frames: int, src_fps: float, fps: float) -> tuple[np.ndarr
     t = np.arange(n) * src_fps / fps
     i0 = np.minimum(np.floor(t).astype(int), num_frames - 2)
     return i0, t - i0, n
+
+
+def low_pass(x: np.ndarray, dt: float, cutoff_hz: float) -> np.ndarray:
+    """Zero-phase low-pass along time (axis 0) with its -3 dB point at `cutoff_hz`: a Gaussian
+    (`smooth`), as numpy has no filter design for the Butterworth gait labs use. 0: unfiltered."""
+    x = np.asarray(x, dtype=np.float64)
+    if cutoff_hz <= 0:
+        return x
+    sigma = 0.1325 / (cutoff_hz * dt)  # a Gaussian's -3 dB frequency is 0.1325 / sigma
+    return np.apply_along_axis(smooth, 0, x, sigma)

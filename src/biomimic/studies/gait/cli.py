@@ -11,6 +11,7 @@ import tyro
 
 from biomimic.errors import ConfigError
 from biomimic.studies.gait.evaluate import GaitEvalConfig
+from biomimic.studies.gait.validate import ValidateConfig
 
 
 @dataclass
@@ -103,10 +104,41 @@ class Gait:
 
 def _print_gait(results: dict, seconds: float) -> None:
     for terrain, r in results.items():
+        causes = [ep.get("failure", "") for ep in r["episodes"]]
+        failed = ", ".join(f"{causes.count(c)} {c}" for c in ("fell", "heading", "slow") if c in causes)
         print(
-            f"{terrain}: {r['walked_full']}/{len(r['episodes'])} walked {seconds:g} s, "
-            f"mean survival {r['survival_s_mean']:.1f} s, speed {r['speed_m_s']:.2f} m/s"
+            f"{terrain}: {r['walked_full']}/{len(r['episodes'])} walked {seconds:g} s"
+            f"{f' ({failed})' if failed else ''}, mean survival {r['survival_s_mean']:.1f} s, "
+            f"speed {r['speed_m_s']:.2f} m/s"
         )
+
+
+@dataclass
+class Validate:
+    """Validate a walking policy and its reference walk against normative human gait: per-foot
+    ground force, centre of pressure, joint moments and powers (inverse dynamics), sagittal
+    angles, muscle timing, temporal-distance figures, metabolic cost -> report.md, plots, JSON."""
+
+    run: tyro.conf.Positional[str]
+    """A run folder or a shipped policy's name."""
+    config: Annotated[ValidateConfig, tyro.conf.arg(name="")] = field(default_factory=ValidateConfig)
+    out: Path | None = None
+    """Report folder (default: RUN/validation; for a shipped policy validation-NAME)."""
+
+    def execute(self) -> None:
+        from biomimic.runs import run_and_output
+        from biomimic.studies.gait.validate import validate
+
+        run, out = run_and_output(self.run, self.out, "validation")
+        r = validate(run, out, self.config, label=self.run)["policy"]
+        right = r["grf"]["right"]
+        print(
+            f"{r['episodes']} episodes: stance {r['temporal']['stance_pct']:.1f} %, GRF peaks "
+            f"{right['first_peak_bw']:.2f} / {right['second_peak_bw']:.2f} BW, trough {right['trough_bw']:.2f} BW, "
+            f"unloaded {r['grf']['unloaded_pct']:.1f} %, knee correlation "
+            f"{r['joints']['knee_angle_r'].get('correlation', float('nan')):.2f}"
+        )
+        print(f"written: {out / 'report.md'}")
 
 
 @dataclass
@@ -168,8 +200,10 @@ class Demo:
         runs = {"walk-level": resolve_run(self.level_policy), "walk-rough": resolve_run(self.rough_policy)}
         cfg = GaitEvalConfig(episodes=self.episodes, seconds=self.seconds)
         path, results = study_report(runs, cfg, self.out)
-        videos = [
-            render(run, self.out / f"{name}.mp4", self.video_seconds, 480, 270, fps=25) for name, run in runs.items()
-        ]
+        videos = []
+        for name, run in runs.items():  # each video replays the report's first episode on its own ground
+            first = results[f"{name} on {'rough' if 'rough' in name else 'level'}"]["episodes"][0]
+            out = self.out / f"{name}.mp4"
+            videos.append(render(run, out, self.video_seconds, 480, 270, fps=25, start_frame=first["start_frame"]))
         _print_gait(results, self.seconds)
         print(f"written: {path}, {', '.join(map(str, videos))}")

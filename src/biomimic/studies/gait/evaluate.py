@@ -69,6 +69,13 @@ class GaitEvalConfig:
     (`sweep_seconds` each) and report which phases of the gait cycle the policy falls from:
     start robustness apart from gait robustness. 0: no sweep."""
     sweep_seconds: float = 5.0
+    max_heading_deg: float = 45.0
+    """An episode facing further than this from the reference's walking direction has failed
+    (a body that turned round walks, but not the walk it was asked for)."""
+    min_speed_fraction: float = 0.5
+    """An episode whose forward speed over `slow_window_s` falls below this share of the
+    reference's speed has failed (marking time is not walking)."""
+    slow_window_s: float = 2.0
 
 
 @dataclass
@@ -82,8 +89,11 @@ class Trace:
     torque: np.ndarray
     foot_force: np.ndarray  # (T, N, 2: right, left)
     alive: np.ndarray  # (T, N)
+    muscle_velocity: np.ndarray  # (T, N, nu)
+    muscle_force: np.ndarray  # (T, N, nu)
     start_frames: np.ndarray  # (N,) the reference frame each episode started from
     muscle_names: list[str] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)  # per episode: "", "fell", "heading" or "slow"
 
 
 def _joint_signals(model: mujoco.MjModel, opensim_signs: dict) -> dict[str, tuple[int, int, float]]:
@@ -131,7 +141,8 @@ def rollout(
     obs = task.reset(starts)
     start_frames = task.start.cpu().numpy().copy()  # before the task restarts ended episodes
     alive = torch.ones(episodes, dtype=torch.bool)
-    rec = {k: [] for k in ("qpos", "qvel", "act", "torque", "foot_force", "alive")}
+    keys = ("qpos", "qvel", "act", "torque", "foot_force", "alive", "muscle_velocity", "muscle_force")
+    rec = {k: [] for k in keys}
     for step in play(task, policies, obs, steps, progress, f"gait {terrain}"):
         s = step.state
         fell = s.entity(task.entity).root_height < fall_height
@@ -143,10 +154,55 @@ def rollout(
         rec["torque"].append(s.actuator_torque.numpy().copy())
         rec["foot_force"].append(torch.stack([ff[:, 0] + ff[:, 1], ff[:, 2] + ff[:, 3]], dim=1).numpy())
         rec["alive"].append(alive.numpy().copy())
+        rec["muscle_velocity"].append(s.muscle_velocity.numpy().copy())
+        rec["muscle_force"].append(s.muscle_force.numpy().copy())
         if not alive.any():
             break
     arrays = {k: np.stack(v) for k, v in rec.items()}
-    return Trace(dt=task.dt, start_frames=start_frames, muscle_names=task.body.muscle_names, **arrays), task
+    fell = ~arrays["alive"][-1]
+    q = arrays["qpos"][..., task.entity.root_q : task.entity.root_q + 7]
+    left = off_course(q[..., :2], q[..., 3:7], task.body.info.forward_axis, task.dt, reference_speed(task), cfg)
+    failures = ["fell" if f else "" for f in fell]
+    for e, (frame, cause) in enumerate(left):
+        if frame >= 0 and arrays["alive"][frame, e]:  # it left the course before any fall
+            arrays["alive"][frame:, e] = False
+            failures[e] = cause
+    trace = Trace(
+        dt=task.dt, start_frames=start_frames, muscle_names=task.body.muscle_names, failures=failures, **arrays
+    )
+    return trace, task
+
+
+def reference_speed(task) -> float:
+    """The speed (m/s) of the task's first reference clip: its root's travel per loop."""
+    offset = task.ref.loop_offsets[0].cpu().numpy()
+    return float(np.linalg.norm(offset[:2]) / (int(task.ref.lengths[0]) * task.dt))
+
+
+def off_course(
+    root_xy: np.ndarray, root_quat: np.ndarray, forward_axis, dt: float, speed: float, cfg: GaitEvalConfig
+) -> list[tuple[int, str]]:
+    """Per episode, the first frame it leaves the reference's course and why, or (-1, ""):
+    "heading" when the body faces more than `cfg.max_heading_deg` from the walking direction
+    (+x), "slow" when its forward speed over the last `cfg.slow_window_s` is below
+    `cfg.min_speed_fraction` of `speed`. (T, N, 2) positions, (T, N, 4) quaternions (w, x, y, z)."""
+    w, xyz = root_quat[..., :1], root_quat[..., 1:]
+    v = np.broadcast_to(np.asarray(forward_axis, dtype=np.float64), xyz.shape)
+    t = 2.0 * np.cross(xyz, v)
+    facing = v + w * t + np.cross(xyz, t)  # the quaternion's rotation of the body's forward axis
+    heading = np.degrees(np.abs(np.arctan2(facing[..., 1], facing[..., 0])))
+    window = max(1, int(round(cfg.slow_window_s / dt)))
+    slow = np.zeros(heading.shape, dtype=bool)
+    if len(root_xy) > window:
+        slow[window:] = (root_xy[window:, :, 0] - root_xy[:-window, :, 0]) / (
+            window * dt
+        ) < cfg.min_speed_fraction * speed
+    out = []
+    for e in range(heading.shape[1]):
+        turned, stalled = np.flatnonzero(heading[:, e] > cfg.max_heading_deg), np.flatnonzero(slow[:, e])
+        firsts = [(int(f[0]), cause) for f, cause in ((turned, "heading"), (stalled, "slow")) if len(f)]
+        out.append(min(firsts) if firsts else (-1, ""))
+    return out
 
 
 def start_sweep(
@@ -219,7 +275,7 @@ def analyse(trace: Trace, task, reference: dict[str, np.ndarray]) -> dict:
         alive = trace.alive[:, e]
         T = int(alive.sum()) if not alive.all() else len(alive)
         if T < 2:
-            episodes.append({"survival_s": T * trace.dt, "cycles": 0})
+            episodes.append({"survival_s": T * trace.dt, "cycles": 0, "start_frame": int(trace.start_frames[e])})
             continue
         events: dict[str, GaitEvents] = {
             side: detect_events(trace.foot_force[:T, e, k], trace.dt) for k, side in enumerate(SIDES)
@@ -229,6 +285,8 @@ def analyse(trace: Trace, task, reference: dict[str, np.ndarray]) -> dict:
             {
                 "survival_s": T * trace.dt,
                 "walked_full": bool(alive.all()),
+                "failure": trace.failures[e] if trace.failures else "",
+                "start_frame": int(trace.start_frames[e]),
                 "cycles": len(cycles(events["right"].heel_strikes)),
                 "speed_m_s": st.speed_m_s,
                 "stride_length_m": st.stride_length_m,

@@ -166,7 +166,7 @@ def start_sweep_table(results: dict[str, dict]) -> list[str]:
         "Episodes from start frames spread evenly over the reference walk, each as long as stated; the phase "
         "is where the start lies in the reference's gait cycle (0 % = right heel strike).",
         "",
-        "| policy / terrain | starts that walk | episode (s) | phases fallen from (% of cycle) |",
+        "| policy / terrain | starts that walk | episode (s) | phases that fail: fall, turn or stall (% of cycle) |",
         "|---|---|---|---|",
     ]
     for label, sw in swept.items():
