@@ -33,6 +33,8 @@ def test_policy_kinetics_are_consistent_with_its_own_physics(results):
     for joint, row in p["joints"].items():
         assert row["id_vs_muscle_moment_correlation"] > 0.99, joint
     assert p["residual_force_bw"] < 1e-3
+    # it tracks its reference: MuscleMimic reports about 0.9 joint-angle correlation for walking
+    assert p["against_reference"]["knee_angle_r"]["angle_correlation"] > 0.9
     # its walk carries its weight: mean vertical force over whole cycles is about one body weight
     assert 0.9 < np.mean(p["curves"]["grf_right"]) + np.mean(p["curves"]["grf_left"]) < 1.1
 

@@ -294,6 +294,20 @@ def simulated_walks(run_dir: Path, cfg: ValidateConfig, progress: bool = True) -
     return walks, task
 
 
+def against_reference(policy: dict, reference: dict) -> dict:
+    """MuscleMimic's validation figures: per joint, the correlation of the policy's mean cycle
+    with the reference's, for the angle and for the moment (the reference's by inverse dynamics)."""
+    out = {}
+    for joint in policy.get("joints", {}):
+        pair = [(policy["curves"].get(joint + k), reference["curves"].get(joint + k)) for k in ("", "_moment")]
+        if all(a and b for a, b in pair):
+            out[joint] = {
+                "angle_correlation": _correlation(np.array(pair[0][0]), np.array(pair[0][1])),
+                "moment_correlation": _correlation(np.array(pair[1][0]), np.array(pair[1][1])),
+            }
+    return out
+
+
 def pool(results: list[dict]) -> dict:
     """Mean of each number over the walks (NaN-aware), curves averaged point by point."""
 
@@ -328,6 +342,7 @@ def validate(run_dir: Path, out_dir: Path, cfg: ValidateConfig, progress: bool =
     policy["episodes"] = len(walks)
     policy["seconds"] = float(np.mean([len(w.qpos) * w.dt for w in walks]))
     reference = analyse_walk(model, info, reference_walk(info.name, model, cfg.filter_hz), normative, (), cfg.filter_hz)
+    policy["against_reference"] = against_reference(policy, reference)
     results = {
         "run": label or str(run_dir),
         "config": {k: str(v) if isinstance(v, Path) else v for k, v in vars(cfg).items()},

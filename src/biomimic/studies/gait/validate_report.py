@@ -167,6 +167,15 @@ def write_report(results: dict, out_dir: Path) -> Path:
         "",
         "![angles, ground force, muscle timing, moments and powers](validation.png)",
         "",
+        "Policy against its reference (mean cycles; MuscleMimic's validation): ",
+        "",
+        "| joint | angle correlation | moment correlation |",
+        "|---|---|---|",
+        *(
+            f"| {j} | {_fmt(c['angle_correlation'])} | {_fmt(c['moment_correlation'])} |"
+            for j, c in p.get("against_reference", {}).items()
+        ),
+        "",
     ]
     if "timing" in p:
         lines += ["| right-leg muscle | mean activation | on/off overlap (Jaccard) |", "|---|---|---|"]
