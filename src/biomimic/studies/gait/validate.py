@@ -110,11 +110,15 @@ def _cop_progression(model, walk: Walk, side_index: int, markers, stance: list[t
     return np.nanmean(np.array(rows), axis=0).tolist() if rows else [np.nan] * 3
 
 
-def _grf_cycle_figures(force_bw: np.ndarray, contact: np.ndarray, strikes: np.ndarray) -> dict:
+def stance_spans(contact: np.ndarray, strikes: np.ndarray) -> list[tuple[int, int]]:
+    """[heel strike, toe off) of each whole cycle of one foot (to the next strike if it never lifts)."""
+    return [(a, a + int(np.argmin(contact[a:b])) if not contact[a:b].all() else b) for a, b in cycles(strikes)]
+
+
+def _grf_cycle_figures(force_bw: np.ndarray, stance: list[tuple[int, int]]) -> dict:
     """Peaks, trough and landings per stance of one foot's vertical force (body weights)."""
     peaks1, peaks2, troughs, landings = [], [], [], []
-    for a, b in cycles(strikes):
-        off = a + int(np.argmin(contact[a:b])) if not contact[a:b].all() else b
+    for a, off in stance:
         f = force_bw[a:off]
         if len(f) < 6:
             continue
@@ -183,8 +187,8 @@ def analyse_walk(
     signs = info.opensim_signs
     for k, (side, s) in enumerate(SIDES.items()):
         hs = events[side].heel_strikes
-        stance = [(a, a + int(np.argmin(events[side].contact[a:b]))) for a, b in cycles(hs)]
-        out["grf"][side] = _grf_cycle_figures(vertical[:, k], events[side].contact, hs)
+        stance = stance_spans(events[side].contact, hs)
+        out["grf"][side] = _grf_cycle_figures(vertical[:, k], stance)
         out["grf"][side]["cop_progression_10_50_90"] = _cop_progression(model, walk, k, markers[side], stance)
         out["curves"][f"grf_{side}"] = cycle_curves(vertical[:, k], hs).mean(axis=0).tolist() if len(hs) > 1 else []
         for joint in SAGITTAL:
@@ -217,12 +221,10 @@ def analyse_walk(
             out.setdefault("joints", {})[name] = row
     if walk.act is not None and len(muscle_names):
         out |= _muscle_figures(model, walk, muscle_names, events["right"].heel_strikes, span, mass, st.speed_m_s)
-        for name in muscle_names:
-            if name.endswith("_r") and walk.act is not None:
-                i = list(muscle_names).index(name)
-                hs = events["right"].heel_strikes
-                if len(hs) > 1:
-                    out["curves"][f"act_{name}"] = cycle_curves(walk.act[:, i], hs).mean(axis=0).tolist()
+        hs = events["right"].heel_strikes
+        for i, name in enumerate(muscle_names):
+            if name.endswith("_r") and len(hs) > 1:
+                out["curves"][f"act_{name}"] = cycle_curves(walk.act[:, i], hs).mean(axis=0).tolist()
     return out
 
 
@@ -265,7 +267,8 @@ def reference_walk(body_name: str, model: mujoco.MjModel, cutoff_hz: float) -> W
 
 
 def simulated_walks(run_dir: Path, cfg: ValidateConfig, progress: bool = True) -> tuple[list[Walk], object]:
-    """The policy's episodes on level ground (each cut where it fell), with contact forces."""
+    """The policy's episodes on level ground (each cut where it fell, turned or stalled), with
+    their contact forces and accelerations."""
     from biomimic.studies.gait.evaluate import GaitEvalConfig, rollout
 
     gait_cfg = GaitEvalConfig(episodes=cfg.episodes, seconds=cfg.seconds, seed=cfg.seed, checkpoint=cfg.checkpoint)
