@@ -171,7 +171,7 @@ def test_motion_info_measures_the_bundled_walk_with_its_own_stance_labels(capsys
     info = json.loads(capsys.readouterr().out)
     assert info["stance_from"] == "the motion's own stance labels"
     slide, recorded = info["contact_quality"]["max_stance_slide_m"], info["metadata"]["contact_quality"]
-    assert slide == pytest.approx(recorded["max_stance_slide_m"], abs=1e-6) and slide < 0.01
+    assert slide == pytest.approx(recorded["max_stance_slide_m"], abs=1e-6) and slide < 0.02
 
 
 def test_build_walk_writes_only_where_it_is_told(tmp_path):

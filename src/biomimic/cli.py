@@ -324,13 +324,17 @@ class BuildWalk:
     body: str = "legs22"
     duration: float = 6.0
     speed: float = 1.25
+    smoothness: float | None = None
+    """Weight on every coordinate's acceleration in the IK's whole-trajectory pass (default:
+    `gait_reference.SMOOTHNESS`; 0: frame by frame only, which jumps where stance pins change)."""
 
     def execute(self) -> None:
         from biomimic.motion.gait_reference import build_walk
         from biomimic.runs import check_writable
 
         check_writable(self.out)
-        motion = build_walk(self.body, duration=self.duration, speed=self.speed)
+        options = {} if self.smoothness is None else {"smoothness": self.smoothness}
+        motion = build_walk(self.body, duration=self.duration, speed=self.speed, **options)
         path = motion.save(self.out)
         print(json.dumps({k: v for k, v in motion.metadata.items() if k != "source"}, indent=2))
         print(f"written: {path}")

@@ -62,3 +62,54 @@ def test_velocities_have_no_spikes(walk):
     assert np.abs(walk.qvel[:, 6:]).max() < 8.0  # joints, rad/s (swing knee about 7)
     advance = walk.qvel[:, 0].sum() / walk.fps  # a whole number of cycles
     assert abs(advance - walk.loop_offset[0]) < 0.005 * walk.loop_offset[0]
+
+
+@pytest.mark.parametrize("body_name", ["legs22", "myolegs"])
+def test_no_jumps_where_the_stance_pins_change(body_name):
+    """Frame by frame, the IK's pose jumped where a heel or toe was pinned or let go (the pelvis
+    by up to 7 cm in one 5 ms frame, joints by 5-39 degrees of second difference); the
+    whole-trajectory pass leaves accelerations a body can have."""
+    motion = load_motion("walk", body_name)
+    q = motion.qpos
+    root = q[2:, :3] - 2 * q[1:-1, :3] + q[:-2, :3]
+    joints = q[2:, 7:] - 2 * q[1:-1, 7:] + q[:-2, 7:]
+    assert np.abs(root).max() < 0.005  # m per frame^2 at 200 Hz (was 0.077 on legs22)
+    assert np.degrees(np.abs(joints).max()) < 1.5  # (was 5.7 on legs22, 38.7 on myolegs)
+
+
+def test_the_centre_of_mass_implies_a_ground_force_that_carries_the_body(legs22, walk):
+    """The force the reference's centre of mass implies, m (g + a): the body is never carried
+    by less than half its weight and each foot is loaded once per stance (the frame-by-frame
+    IK's walk was unloaded for 8 % of the cycle, with a 0.04 BW trough)."""
+    from biomimic.analysis.gait import detect_events
+    from biomimic.analysis.kinetics import implied_forces
+    from biomimic.motion.quality import foot_heights
+
+    model = legs22.model
+    w = walk.resample(100.0, model)
+    grf = implied_forces(model, w.qpos, 0.01, foot_heights(model, w.qpos) < 0.002)
+    bw = float(model.body_subtreemass[1]) * -model.opt.gravity[2]
+    total = grf.vertical.sum(axis=1) / bw
+    assert total.min() > 0.5 and 1.1 < total.max() < 2.0
+    for k in range(2):
+        events = detect_events(grf.vertical[:, k], 0.01)
+        assert len(events.heel_strikes) >= 5  # every cycle, not extra landings
+        assert len(events.heel_strikes) <= int(np.ceil(walk.duration / walk.metadata["cycle_period_s"])) + 1
+
+
+@pytest.mark.slow
+def test_the_trajectory_pass_is_what_removes_the_jumps():
+    """The same walk built frame by frame only (smoothness 0) jumps; built as bundled it does not,
+    and its feet stay within the bundled walk's floor and sliding limits (50 s)."""
+    from biomimic.motion.gait_reference import build_walk
+
+    body = load_body("legs22")
+
+    def worst_second_difference(motion):
+        q = motion.qpos
+        return np.abs(q[2:, :3] - 2 * q[1:-1, :3] + q[:-2, :3]).max()
+
+    plain, smooth = build_walk("legs22", smoothness=0.0), build_walk("legs22")
+    assert worst_second_difference(plain) > 10 * worst_second_difference(smooth)
+    q = contact_quality(body.model, smooth.qpos, body.info.forward_axis, stance=smooth.stance)
+    assert q.max_penetration_m < 0.01 and q.max_stance_slide_m < 0.02

@@ -94,12 +94,19 @@ class PeriodicFit:
         return terms[:, 0].real + 2 * terms[:, 1:].real.sum(axis=1)
 
 
-# Why velocities are smoothed: the stance IK pins a heel or toe in the frame its window opens or
-# closes, so the pose steps by up to ~1.6 cm of pelvis height and a few degrees in one frame at
-# those switches (smoothing the poses instead lets the pinned feet slide). Differenced as they
-# are, the steps gave velocity spikes of 1.7 m/s (pelvis) and 11 rad/s (joints): the state an
-# episode starting on such a frame was thrown into.
+# Why velocities are smoothed: frame by frame, the stance IK's pose stepped by up to a few
+# centimetres where a pin was set or released, and differenced as they were, those steps gave
+# velocity spikes of 1.7 m/s (pelvis) and 11 rad/s (joints), the state an episode starting on such
+# a frame was thrown into. The whole-trajectory pass (`SMOOTHNESS`) removes the steps; the light
+# smoothing stays as a guard for walks built with `smoothness=0`.
 VELOCITY_SMOOTHING_S = 0.015
+
+# Weight of each coordinate's squared second difference (per 200 Hz frame, m or rad) in the
+# IK's whole-trajectory pass (`stance_ik.refine_trajectory`), against 1 per rad^2 of joint angle
+# off the data and 1e5 per m^2 of a pinned point off its anchor. Chosen on legs22 from 1e2-1e5
+# (docs/gait.md, "The reference walk"): from 1e4 the ground force the centre of mass implies
+# never drops under half body weight and lands once per stance; larger costs ankle correlation.
+SMOOTHNESS = 1e4
 
 
 def smooth_periodic(x: np.ndarray, sigma: float) -> np.ndarray:
@@ -156,12 +163,15 @@ def build_walk(
     fps: float = 200.0,
     harmonics: int = 12,
     speed: float | None = 1.25,
+    smoothness: float = SMOOTHNESS,
 ) -> Motion:
     """Level walking for `body_name`, at least `duration` seconds of whole cycles at `fps`.
 
     The IK is geometric (per gait phase); time comes last. With `speed` set, the cycle lasts
     stride / speed, so a body with shorter legs than the subject's walks at the subject's speed
     with a higher cadence (as people do); with `speed=None` it keeps the source's cycle time.
+    `smoothness` weighs every coordinate's second difference in the IK's whole-trajectory pass
+    (0: frame by frame only, as the walks bundled before 2026-12-23).
     """
     body = load_body(body_name)
     model = body.model
@@ -181,7 +191,7 @@ def build_walk(
     kept = slice(2 * frames_per_cycle, 3 * frames_per_cycle)
     candidates = []
     for variant in IK_VARIANTS:
-        solved = solve_stance_ik(model_with_markers, sites, targets, stance_ik, variant)
+        solved = solve_stance_ik(model_with_markers, sites, targets, stance_ik, variant, smoothness)
         q = contact_quality(model, solved[kept], body.info.forward_axis, stance=stance_ik[kept])
         score = max(q.max_penetration_m / 0.01, q.max_stance_float_m / 0.01, q.max_stance_slide_m / 0.02)
         candidates.append((score, variant, solved))
@@ -242,9 +252,11 @@ def build_walk(
         "cycle_closure_error": closure,
         "ik_variant": {"toe_points": variant.toe_points, "floor_when_pinned": variant.floor_when_pinned},
         "ik_variant_scores": [round(c[0], 3) for c in candidates],
+        "ik_smoothness": smoothness,
         "notes": "joint angles fitted to the data, then Gauss-Newton IK keeps stance heel/toe "
         "points fixed on the floor (heel, then both, then toe), feet above the floor, joint couplings "
-        "exact; pelvis yaw relative to its cycle mean",
+        "exact, then all frames solved together with every coordinate's acceleration penalized (no "
+        "jumps where the pins change); pelvis yaw relative to its cycle mean",
     }
     return Motion(
         fps=fps,

@@ -36,6 +36,9 @@ def ik_model(body) -> tuple[mujoco.MjModel, dict[str, tuple[str, ...]]]:
 # from foot flat to toe off (Perry's heel, ankle and forefoot rockers).
 HEEL_CONTACT = (0.0, 0.6)
 TOE_CONTACT = (0.12, 1.0)
+# For this share of stance after heel rise the heel is still held horizontally: with one toe
+# point pinned, the foot could otherwise swivel about it as the heel leaves the floor.
+HEEL_HOLD = 0.08
 
 
 def _coupling_matrix(model: mujoco.MjModel, qpos: np.ndarray, free: list[int]) -> np.ndarray:
@@ -83,71 +86,90 @@ class StanceIK:
         mujoco.mj_jac(self.model, self.data, self.jacp, None, point, body)
         return self.jacp.copy()
 
-    def solve(
+    def residuals(
         self,
         q: np.ndarray,
         target: np.ndarray,
         anchors: dict[str, np.ndarray],
-        iterations: int = 6,
+        lifted: set[int],
         w_posture: float = 1.0,
         w_root: float = 10.0,
         w_contact: float = 1e5,
         w_floor: float = 1e4,
         clearance: float = 0.004,
-    ) -> np.ndarray:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Weighted residuals of one frame and their Jacobian over the independent coordinates,
+        with the coupling matrix that maps a step in those onto qvel."""
         m, d = self.model, self.data
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        C = _coupling_matrix(m, q, self.free)
+        rows, res = [], []
+        # Posture of the anatomical joints.
+        J = np.zeros((len(self.hinge_q), len(self.free)))
+        J[np.arange(len(self.hinge_q)), self.hinge_col] = 1.0
+        rows.append(np.sqrt(w_posture) * J)
+        res.append(np.sqrt(w_posture) * (q[self.hinge_q] - target[self.hinge_q]))
+        # Root orientation (local-frame error) and lateral position.
+        err = np.zeros(3)
+        mujoco.mju_subQuat(err, q[3:7], target[3:7])
+        J = np.zeros((4, len(self.free)))
+        J[:3, 3:6] = np.eye(3)
+        J[3, 1] = 1.0
+        rows.append(np.sqrt(w_root) * J)
+        res.append(np.sqrt(w_root) * np.append(err, q[1] - target[1]))
+        # Stance contact points pinned to their anchors (a 2-vector: horizontally only).
+        for name, anchor in anchors.items():
+            sid = m.site(name).id
+            axes = len(anchor)
+            Jp = self._point_jacobian(d.site_xpos[sid], m.site_bodyid[sid])[:axes] @ C
+            rows.append(np.sqrt(w_contact) * Jp)
+            res.append(np.sqrt(w_contact) * (d.site_xpos[sid][:axes] - anchor))
+        # No foot goes through the floor: a penalty that starts `clearance` above it for a
+        # swinging foot (so Gauss-Newton settles above zero instead of chattering across it)
+        # and at the floor itself for a foot in contact (its pinned markers lie on it).
+        for side, geoms in zip(("r", "l"), self.feet, strict=True):
+            pinned = any(name in anchors for name in self.sites[side])
+            if pinned and not self.floor_when_pinned:
+                continue
+            level = 0.0 if pinned else clearance
+            for g in geoms:
+                pts = sole_samples(m, d, g)
+                low = pts[int(np.argmin(pts[:, 2]))]
+                if low[2] < level or g in lifted:
+                    lifted.add(g)  # floor rows stay on once used: switching them off makes GN chatter
+                    Jz = (self._point_jacobian(low, int(m.geom_bodyid[g])) @ C)[2:3]
+                    rows.append(np.sqrt(w_floor) * Jz)
+                    res.append(np.sqrt(w_floor) * (low[2:3] - level))
+        return np.vstack(rows), np.concatenate(res), C
+
+    def step(self, q: np.ndarray, C: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """`q` moved by `step` in the independent coordinates, limits and couplings kept."""
+        m = self.model
         q = q.copy()
-        lifted: set[int] = set()  # floor rows stay on once used: switching them off makes GN chatter
-        for _ in range(iterations):
-            d.qpos[:] = q
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            C = _coupling_matrix(m, q, self.free)
-            rows, res = [], []
-            # Posture of the anatomical joints.
-            J = np.zeros((len(self.hinge_q), len(self.free)))
-            J[np.arange(len(self.hinge_q)), self.hinge_col] = 1.0
-            rows.append(np.sqrt(w_posture) * J)
-            res.append(np.sqrt(w_posture) * (q[self.hinge_q] - target[self.hinge_q]))
-            # Root orientation (local-frame error) and lateral position.
-            err = np.zeros(3)
-            mujoco.mju_subQuat(err, q[3:7], target[3:7])
-            J = np.zeros((4, len(self.free)))
-            J[:3, 3:6] = np.eye(3)
-            J[3, 1] = 1.0
-            rows.append(np.sqrt(w_root) * J)
-            res.append(np.sqrt(w_root) * np.append(err, q[1] - target[1]))
-            # Stance contact points pinned to their anchors.
-            for name, anchor in anchors.items():
-                sid = m.site(name).id
-                Jp = self._point_jacobian(d.site_xpos[sid], m.site_bodyid[sid]) @ C
-                rows.append(np.sqrt(w_contact) * Jp)
-                res.append(np.sqrt(w_contact) * (d.site_xpos[sid] - anchor))
-            # No foot goes through the floor: a penalty that starts `clearance` above it for a
-            # swinging foot (so Gauss-Newton settles above zero instead of chattering across it)
-            # and at the floor itself for a foot in contact (its pinned markers lie on it).
-            for side, geoms in zip(("r", "l"), self.feet, strict=True):
-                pinned = any(name in anchors for name in self.sites[side])
-                if pinned and not self.floor_when_pinned:
-                    continue
-                level = 0.0 if pinned else clearance
-                for g in geoms:
-                    pts = sole_samples(m, d, g)
-                    low = pts[int(np.argmin(pts[:, 2]))]
-                    if low[2] < level or g in lifted:
-                        lifted.add(g)
-                        Jz = (self._point_jacobian(low, int(m.geom_bodyid[g])) @ C)[2:3]
-                        rows.append(np.sqrt(w_floor) * Jz)
-                        res.append(np.sqrt(w_floor) * (low[2:3] - level))
-            A, r = np.vstack(rows), np.concatenate(res)
-            step = -np.linalg.solve(A.T @ A + 1e-4 * np.eye(A.shape[1]), A.T @ r)
-            mujoco.mj_integratePos(m, q, C @ step, 1.0)
-            for j in range(m.njnt):
-                if m.jnt_limited[j] and m.jnt_type[j] in (2, 3):
-                    a = m.jnt_qposadr[j]
-                    q[a] = np.clip(q[a], *m.jnt_range[j])
-            apply_joint_equalities(m, q)
+        mujoco.mj_integratePos(m, q, C @ step, 1.0)
+        for j in range(m.njnt):
+            if m.jnt_limited[j] and m.jnt_type[j] in (2, 3):
+                a = m.jnt_qposadr[j]
+                q[a] = np.clip(q[a], *m.jnt_range[j])
+        apply_joint_equalities(m, q)
         return q
+
+    def solve(
+        self, q: np.ndarray, target: np.ndarray, anchors: dict[str, np.ndarray], iterations: int = 6
+    ) -> np.ndarray:
+        lifted: set[int] = set()
+        for _ in range(iterations):
+            A, r, C = self.residuals(q, target, anchors, lifted)
+            q = self.step(q, C, -np.linalg.solve(A.T @ A + 1e-4 * np.eye(A.shape[1]), A.T @ r))
+        return q
+
+    def free_difference(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """b - a in the independent coordinates (root: local-frame rotation and translation)."""
+        v = np.zeros(self.model.nv)
+        mujoco.mj_differentiatePos(self.model, v, 1.0, a, b)
+        return v[self.free]
 
 
 def _stance_fraction(stance: np.ndarray) -> np.ndarray:
@@ -176,31 +198,94 @@ class IKVariant:
 IK_VARIANTS = (IKVariant(toe_points=1, floor_when_pinned=False), IKVariant(toe_points=2, floor_when_pinned=True))
 
 
+def _update_pins(anchors: dict, data: mujoco.MjData, sites: dict, stance: np.ndarray, frac: np.ndarray) -> None:
+    """One frame's pin set from the pose before it (`data`): a heel or toe point is pinned where
+    it first touches in its rocker window and released after it (a heel horizontally only, for
+    `HEEL_HOLD` more)."""
+    for f, side in enumerate(("r", "l")):
+        windows = (HEEL_CONTACT, TOE_CONTACT, TOE_CONTACT)[: len(sites[side])]
+        for name, (lo, hi) in zip(sites[side], windows, strict=True):
+            low = data.site(name).xpos[2] < 0.01
+            if stance[f] and frac[f] <= hi and (frac[f] >= lo or low):
+                if name not in anchors:
+                    anchors[name] = np.append(data.site(name).xpos[:2], 0.0)
+            elif stance[f] and name == sites[side][0] and frac[f] <= hi + HEEL_HOLD and name in anchors:
+                anchors[name] = anchors[name][:2]  # a rising heel goes up, not sideways
+            else:
+                anchors.pop(name, None)
+
+
 def solve_stance_ik(
-    model: mujoco.MjModel, sites: dict, targets: np.ndarray, stance: np.ndarray, variant: IKVariant
+    model: mujoco.MjModel,
+    sites: dict,
+    targets: np.ndarray,
+    stance: np.ndarray,
+    variant: IKVariant,
+    smoothness: float | np.ndarray = 0.0,
 ) -> np.ndarray:
     """Track the data pose while stance heel/toe points stay fixed on the floor and no foot goes
-    through it, frame by frame, each frame warm-started from the last."""
+    through it, frame by frame, each frame warm-started from the last; with `smoothness`, the
+    frames are then solved again all at once with that weight on every coordinate's second
+    difference (see `refine_trajectory`), the pins as the first pass set them."""
     feet = [collision_geoms(model, prefixes) for prefixes in FOOT_BODIES.values()]
     sites = {side: names[: 1 + variant.toe_points] for side, names in sites.items()}
     ik = StanceIK(model, sites, feet, variant.floor_when_pinned)
     frac = _stance_fraction(stance)
     anchors: dict[str, np.ndarray] = {}
+    pins = []
     data = mujoco.MjData(model)
     q = targets[0].copy()
     out = np.empty_like(targets)
     for t in range(targets.shape[0]):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        for f, side in enumerate(("r", "l")):
-            windows = (HEEL_CONTACT, TOE_CONTACT, TOE_CONTACT)[: len(sites[side])]
-            for name, (lo, hi) in zip(sites[side], windows, strict=True):
-                low = data.site(name).xpos[2] < 0.01
-                if stance[t, f] and frac[t, f] <= hi and (frac[t, f] >= lo or low):
-                    if name not in anchors:
-                        anchors[name] = np.append(data.site(name).xpos[:2], 0.0)
-                else:
-                    anchors.pop(name, None)
+        _update_pins(anchors, data, sites, stance[t], frac[t])
         q = ik.solve(q, targets[t], anchors)
         out[t] = q
+        pins.append(dict(anchors))
+    if np.any(np.asarray(smoothness) > 0):
+        out = refine_trajectory(ik, out, targets, pins, smoothness)
     return out
+
+
+def refine_trajectory(
+    ik: StanceIK,
+    frames: np.ndarray,
+    targets: np.ndarray,
+    pins: list[dict[str, np.ndarray]],
+    smoothness: float | np.ndarray,
+    iterations: int = 10,
+    **weights: float,
+) -> np.ndarray:
+    """Gauss-Newton over all frames at once: each frame's IK residuals (data pose, pins, floor)
+    plus `smoothness` (a weight, or one per independent coordinate) times the squared second
+    difference of every independent coordinate.
+
+    Why: frame by frame, the best pose jumps whenever the set of pinned points changes (a toe
+    off, a heel strike): the data's angles do not fit this skeleton's two planted feet, so the
+    root snaps by centimetres in one frame. Solved together, the change is spread over the
+    frames around it, where the pins allow it.
+    """
+    from scipy import sparse
+    from scipy.sparse.linalg import spsolve
+
+    n, k = frames.shape[0], len(ik.free)
+    second = sparse.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(n - 2, n))
+    S = sparse.kron(second, sparse.identity(k), format="csr")
+    W = sparse.diags(np.tile(np.broadcast_to(smoothness, (k,)), n - 2))
+    smooth_normal = S.T @ W @ S
+    lifted: list[set[int]] = [set() for _ in range(n)]
+    q = frames.copy()
+    for _ in range(iterations):
+        blocks, grad, couplings = [], np.empty(n * k), []
+        for t in range(n):
+            A, r, C = ik.residuals(q[t], targets[t], pins[t], lifted[t], **weights)
+            blocks.append(A.T @ A + 1e-6 * np.eye(k))
+            grad[t * k : (t + 1) * k] = A.T @ r
+            couplings.append(C)
+        steps = np.stack([ik.free_difference(q[t], q[t + 1]) for t in range(n - 1)])
+        accel = (steps[1:] - steps[:-1]).reshape(-1)
+        H = sparse.block_diag(blocks, format="csr") + smooth_normal
+        delta = -spsolve(H.tocsc(), grad + S.T @ (W @ accel)).reshape(n, k)
+        q = np.stack([ik.step(q[t], couplings[t], delta[t]) for t in range(n)])
+    return q
