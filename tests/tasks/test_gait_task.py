@@ -8,7 +8,15 @@ import pytest
 import torch
 
 from biomimic.errors import ConfigError
-from biomimic.tasks.recipes.gait import THESIS_JOINTS, GaitConfig, GaitOptions, feet_crossed, quat_error, velocity_goal
+from biomimic.tasks.recipes.gait import (
+    THESIS_JOINTS,
+    GaitConfig,
+    GaitOptions,
+    feet_crossed,
+    quat_error,
+    turned,
+    velocity_goal,
+)
 from biomimic.tasks.registry import make_task
 from biomimic.tasks.terms import root_frame
 
@@ -84,7 +92,30 @@ def test_on_the_reference_the_goal_is_met_and_feet_do_not_cross():
     walking_sideways = ref.qvel.clone()
     walking_sideways[:, :2] = ref.qvel[:, :2].flip(1)  # swap world x and y: forward becomes sideways
     sideways = SimpleNamespace(state=dataclasses.replace(ref, qvel=walking_sideways), frame=frame, ref=ref)
-    assert velocity_goal(sideways).mean() < 0.1
+    # the median: where the reference's pelvis almost stops (its forward speed dips to near 0
+    # once a step), the swapped walk is not sideways either
+    assert velocity_goal(sideways).median() < 0.01
+
+
+def test_a_pelvis_turned_past_the_limit_ends_the_episode():
+    """The reference never turns from itself; the same poses turned 40 degrees about the vertical
+    have, past a 30-degree limit and not past a 50-degree one. With the option set, the recipe
+    ends episodes on it."""
+    task = _gait(2, max_heading_deg=30.0)
+    assert "turned" in [t.name for t in task.recipe.terminations]
+    ref = task.ref.at(torch.arange(int(task.ref.lengths[0])))
+    half = math.radians(40.0) / 2
+    yaw = torch.tensor([math.cos(half), 0.0, 0.0, math.sin(half)])
+    w1, v1 = yaw[0], yaw[1:]
+    w2, v2 = ref.root_quat[:, :1], ref.root_quat[:, 1:]
+    rotated = torch.cat([w1 * w2 - (v2 @ v1)[:, None], w1 * v2 + w2 * v1 + torch.cross(v1.expand_as(v2), v2, dim=1)], 1)
+    same = SimpleNamespace(state=ref, ref=ref)
+    turned_state = SimpleNamespace(state=dataclasses.replace(ref, qpos=ref.qpos.clone()), ref=ref)
+    turned_state.state.qpos[:, 3:7] = rotated
+    assert not turned(same, math.radians(30.0)).any()
+    assert turned(turned_state, math.radians(30.0)).all()
+    assert not turned(turned_state, math.radians(50.0)).any()
+    assert "turned" not in [t.name for t in _gait(2).recipe.terminations]
 
 
 def test_effort_costs_the_mean_squared_activation():
@@ -103,6 +134,23 @@ def test_effort_costs_the_mean_squared_activation():
         gaps.append((r_plain - r_costly).mean().item())
         assert "effort" in info.terms
     assert gaps[1] > gaps[0] + 0.01
+
+
+def test_bounce_costs_the_squared_vertical_pelvis_acceleration():
+    """Same starts, same excitations: with the bounce cost the reward is lower by exactly
+    weight x (vertical pelvis acceleration over the step / g)^2; limp muscles let the body sag,
+    so the cost is not zero."""
+    plain, costly = _gait(), _gait(bounce_weight=0.2)
+    plain.reset(), costly.reset()
+    before = costly.sim.state().qvel[:, 2].clone()  # the free root: world linear velocity first
+    action = torch.full((8, plain.act_dim), -1.0)
+    r_plain = _step(plain, action).reward[plain.agent]
+    result = _step(costly, action)
+    accel = (costly.sim.state().qvel[:, 2] - before) / costly.dt
+    cost = 0.2 * (accel / 9.81).square()
+    assert cost.min() > 1e-4
+    torch.testing.assert_close(r_plain - result.reward[costly.agent], cost, atol=1e-5, rtol=1e-4)
+    assert "bounce" in result.terms
 
 
 def test_angle_term_scores_the_gait_joint_angles():
@@ -162,7 +210,10 @@ def test_gait_weights_out_of_range_are_config_errors(goal, angle):
         _gait(2, goal_weight=goal, angle_weight=angle)
 
 
-@pytest.mark.parametrize("options", [{"effort_weight": -0.1}, {"angle_scale": 0.0}, {"angle_scale": -40.0}])
-def test_a_negative_effort_or_angle_scale_is_a_config_error(options):
-    with pytest.raises(ConfigError, match="effort_weight must be >= 0 and angle_scale > 0"):
+@pytest.mark.parametrize(
+    "options",
+    [{"effort_weight": -0.1}, {"bounce_weight": -0.1}, {"angle_scale": 0.0}, {"max_heading_deg": -1.0}],
+)
+def test_negative_gait_weights_and_scales_are_config_errors(options):
+    with pytest.raises(ConfigError, match="bounce_weight must be >= 0, angle_scale > 0 and max_heading_deg"):
         _gait(2, **options)

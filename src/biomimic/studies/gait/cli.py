@@ -34,6 +34,12 @@ class TrainGait:
     """Override the preset's effort cost (`GaitOptions.effort_weight`; tracking recipe)."""
     angle_weight: float | None = None
     """Override the preset's gait-angle term weight (`GaitOptions.angle_weight`; tracking recipe)."""
+    bounce_weight: float | None = None
+    """Weight of the vertical pelvis-acceleration cost (`GaitOptions.bounce_weight`; tracking
+    recipe; the presets have none)."""
+    max_heading_deg: float | None = None
+    """End training episodes when the pelvis turns more than this from the reference's heading
+    (`GaitOptions.max_heading_deg`; tracking recipe; the presets have none)."""
     angle_joint_weights: tuple[float, float, float, float] | None = None
     """Override the preset's factors on hip flexion, hip adduction, knee and ankle errors in the
     gait-angle term (`GaitOptions.angle_joint_weights`; tracking recipe)."""
@@ -56,6 +62,8 @@ class TrainGait:
                 ("effort_weight", self.effort_weight),
                 ("angle_weight", self.angle_weight),
                 ("angle_joint_weights", self.angle_joint_weights),
+                ("bounce_weight", self.bounce_weight),
+                ("max_heading_deg", self.max_heading_deg),
             )
             if v is not None
         }

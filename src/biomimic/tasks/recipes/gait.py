@@ -18,6 +18,7 @@ reference is even when it has drifted from it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -26,7 +27,7 @@ import torch
 import biomimic.tasks.recipes.tracking as tr
 from biomimic.errors import ConfigError
 from biomimic.tasks.config import ImitationConfig
-from biomimic.tasks.geometry import to_frame
+from biomimic.tasks.geometry import quat_to_mat, to_frame
 from biomimic.tasks.terms import DoneTerm, ObsTerm, Recipe, RewardFactor, RewardTerm, StepContext
 
 THESIS_JOINTS = tuple(f"{j}_{s}" for s in "rl" for j in ("hip_flexion", "hip_adduction", "knee_angle", "ankle_angle"))
@@ -55,6 +56,16 @@ class GaitOptions:
     (both sides) in the gait-angle term's mean; (1, 1, 1, 1) weighs them alike. A larger knee
     factor makes a stance knee held straight, where the reference flexes it, cost more than the
     other angles' few degrees."""
+    bounce_weight: float = 0.0
+    """'gait-tracking': subtract this times the squared vertical pelvis acceleration over the last
+    control step, in g, from the reward (0: none). A body that bounces leaves the ground (its
+    pelvis falls at g) and lands again several times per stance; people's pelvis stays within
+    about 0.3 g, where the term costs next to nothing."""
+    max_heading_deg: float = 0.0
+    """'gait-tracking': end an episode when the pelvis faces more than this many degrees from the
+    reference's heading (0: never). The tracking terms read the body in its own heading frame and
+    the reference follows it, so without this nothing in training objects to a slow turn away
+    from the walking direction (the gait evaluation fails an episode at 45 degrees)."""
     fall_height_fraction: float = 0.86
     """End an episode when the pelvis is below this fraction of the reference's mean pelvis height
     (the thesis' 0.8 m threshold on its model's ~0.93 m standing pelvis)."""
@@ -73,9 +84,10 @@ def check_gait_options(g: GaitOptions) -> None:
         raise ConfigError(
             f"gait goal_weight and angle_weight must be >= 0 with a sum <= 1, got {g.goal_weight}, {g.angle_weight}"
         )
-    if g.effort_weight < 0 or g.angle_scale <= 0:
+    if g.effort_weight < 0 or g.bounce_weight < 0 or g.angle_scale <= 0 or not 0 <= g.max_heading_deg < 180:
         raise ConfigError(
-            f"gait effort_weight must be >= 0 and angle_scale > 0, got {g.effort_weight}, {g.angle_scale}"
+            f"gait effort_weight and bounce_weight must be >= 0, angle_scale > 0 and max_heading_deg in [0, 180), "
+            f"got {g.effort_weight}, {g.bounce_weight}, {g.angle_scale}, {g.max_heading_deg}"
         )
     if len(g.angle_joint_weights) != 4 or min(g.angle_joint_weights) < 0:
         raise ConfigError(
@@ -121,8 +133,20 @@ def effort(ctx: StepContext) -> torch.Tensor:
     return ctx.state.act.square().mean(dim=1)
 
 
+def bounce(ctx: StepContext, g: float = 9.81) -> torch.Tensor:
+    """Squared vertical pelvis acceleration over the last step, in g."""
+    return (root_lin_acc_h(ctx)[:, 2] / g).square()
+
+
 def fell(ctx: StepContext, height: float) -> torch.Tensor:
     return ctx.state.root_height < height
+
+
+def turned(ctx: StepContext, max_rad: float) -> torch.Tensor:
+    """The pelvis turned more than `max_rad` about the vertical from the reference's pelvis (the
+    yaw of their world-frame relative rotation)."""
+    rel = quat_to_mat(ctx.state.root_quat) @ quat_to_mat(ctx.ref.root_quat).transpose(-1, -2)
+    return torch.atan2(rel[:, 1, 0], rel[:, 0, 0]).abs() > max_rad
 
 
 def feet_crossed(ctx: StepContext, ankles: tuple[int, int]) -> torch.Tensor:
@@ -206,11 +230,16 @@ def gait_tracking_recipe(cfg: GaitConfig, setup) -> Recipe:
         rewards.append(RewardTerm("angles", gait_angles, g.angle_weight, params))
     if g.effort_weight > 0:
         rewards.append(RewardTerm("effort", effort, -g.effort_weight))
+    if g.bounce_weight > 0:
+        rewards.append(RewardTerm("bounce", bounce, -g.bounce_weight))
     observations = tr.tracking_observations(setup.free_root, setup.foot_sensors)
+    terminations = [_fall(cfg, setup), *tr.deviation_terminations(cfg)]
+    if g.max_heading_deg > 0:
+        terminations.append(DoneTerm("turned", turned, {"max_rad": math.radians(g.max_heading_deg)}))
     return Recipe(
         observations=(*observations, ObsTerm("gait_phase", gait_phase, "half_cycle")),
         rewards=tuple(rewards),
-        terminations=(_fall(cfg, setup), *tr.deviation_terminations(cfg)),
+        terminations=tuple(terminations),
     )
 
 
