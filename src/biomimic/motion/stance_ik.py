@@ -2,7 +2,8 @@
 
 Stance heel and toe markers are pinned where they touch down (heel, then flat foot, then
 forefoot rocker), swinging feet are kept above the floor, the data pose is tracked as closely
-as that allows, and coupled joints stay exactly on their constraints.
+as that allows, and coupled joints stay exactly on their constraints: frame by frame, then all
+frames at once with their accelerations penalized, so the pose does not jump where pins change.
 """
 
 from __future__ import annotations
