@@ -222,7 +222,7 @@ def solve_stance_ik(
     targets: np.ndarray,
     stance: np.ndarray,
     variant: IKVariant,
-    smoothness: float | np.ndarray = 0.0,
+    smoothness: float = 0.0,
 ) -> np.ndarray:
     """Track the data pose while stance heel/toe points stay fixed on the floor and no foot goes
     through it, frame by frame, each frame warm-started from the last; with `smoothness`, the
@@ -244,7 +244,7 @@ def solve_stance_ik(
         q = ik.solve(q, targets[t], anchors)
         out[t] = q
         pins.append(dict(anchors))
-    if np.any(np.asarray(smoothness) > 0):
+    if smoothness > 0:
         out = refine_trajectory(ik, out, targets, pins, smoothness)
     return out
 
@@ -254,13 +254,11 @@ def refine_trajectory(
     frames: np.ndarray,
     targets: np.ndarray,
     pins: list[dict[str, np.ndarray]],
-    smoothness: float | np.ndarray,
+    smoothness: float,
     iterations: int = 10,
-    **weights: float,
 ) -> np.ndarray:
     """Gauss-Newton over all frames at once: each frame's IK residuals (data pose, pins, floor)
-    plus `smoothness` (a weight, or one per independent coordinate) times the squared second
-    difference of every independent coordinate.
+    plus `smoothness` times the squared second difference of every independent coordinate.
 
     Why: frame by frame, the best pose jumps whenever the set of pinned points changes (a toe
     off, a heel strike): the data's angles do not fit this skeleton's two planted feet, so the
@@ -273,20 +271,19 @@ def refine_trajectory(
     n, k = frames.shape[0], len(ik.free)
     second = sparse.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(n - 2, n))
     S = sparse.kron(second, sparse.identity(k), format="csr")
-    W = sparse.diags(np.tile(np.broadcast_to(smoothness, (k,)), n - 2))
-    smooth_normal = S.T @ W @ S
+    smooth_normal = smoothness * (S.T @ S)
     lifted: list[set[int]] = [set() for _ in range(n)]
     q = frames.copy()
     for _ in range(iterations):
         blocks, grad, couplings = [], np.empty(n * k), []
         for t in range(n):
-            A, r, C = ik.residuals(q[t], targets[t], pins[t], lifted[t], **weights)
+            A, r, C = ik.residuals(q[t], targets[t], pins[t], lifted[t])
             blocks.append(A.T @ A + 1e-6 * np.eye(k))
             grad[t * k : (t + 1) * k] = A.T @ r
             couplings.append(C)
         steps = np.stack([ik.free_difference(q[t], q[t + 1]) for t in range(n - 1)])
         accel = (steps[1:] - steps[:-1]).reshape(-1)
         H = sparse.block_diag(blocks, format="csr") + smooth_normal
-        delta = -spsolve(H.tocsc(), grad + S.T @ (W @ accel)).reshape(n, k)
+        delta = -spsolve(H.tocsc(), grad + smoothness * (S.T @ accel)).reshape(n, k)
         q = np.stack([ik.step(q[t], couplings[t], delta[t]) for t in range(n)])
     return q
