@@ -8,6 +8,7 @@ from biomimic.errors import MotionFormatError
 from biomimic.motion.dataset import DatasetConfig, SourceOptions, retarget_dataset, source_window
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
+from biomimic.motion.retarget import RetargetConfig
 from biomimic.motion.synthetic import site_markers, write_trc
 from biomimic.motion.trc import load_trc
 
@@ -144,8 +145,11 @@ def test_opensim_example_marker_names_need_no_site_map(tmp_path, legs22, walk):
     src = tmp_path / "src"
     src.mkdir()
     write_trc(_opensim_tutorial_markers(site_markers(legs22, walk, with_rotations=False)), src / "walk.trc")
-    [row] = retarget_dataset(src, tmp_path / "out", DatasetConfig(workers=1, source=SourceOptions(up_axis="z")),
-                             progress=False)  # fmt: skip
+    # The markers lie on the body's own sites, so there is no marker offset and no subject tilt
+    # to calibrate away: the pelvis is left free in calibration. Held level (the default), the
+    # rebuilt walk's pelvis tilt at its standing frame goes into the offsets: 4.9 cm site RMSE.
+    cfg = DatasetConfig(workers=1, source=SourceOptions(up_axis="z"), retarget=RetargetConfig(level_pelvis=False))
+    [row] = retarget_dataset(src, tmp_path / "out", cfg, progress=False)
     assert row["status"] == "done", row
     assert row["site_rmse_m"] < 0.03 and row["joint_limit_violation_rate"] == 0.0, row
 
