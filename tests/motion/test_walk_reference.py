@@ -113,3 +113,12 @@ def test_the_trajectory_pass_is_what_removes_the_jumps():
     assert worst_second_difference(plain) > 10 * worst_second_difference(smooth)
     q = contact_quality(body.model, smooth.qpos, body.info.forward_axis, stance=smooth.stance)
     assert q.max_penetration_m < 0.01 and q.max_stance_slide_m < 0.02
+
+
+@pytest.mark.parametrize("smoothness", [-1.0, float("nan")])
+def test_a_negative_smoothness_is_a_config_error(smoothness):
+    from biomimic.errors import ConfigError
+    from biomimic.motion.gait_reference import build_walk
+
+    with pytest.raises(ConfigError, match="smoothness must be >= 0"):
+        build_walk("legs22", smoothness=smoothness)

@@ -104,7 +104,7 @@ VELOCITY_SMOOTHING_S = 0.015
 # Weight of each coordinate's squared second difference (per 200 Hz frame, m or rad) in the
 # IK's whole-trajectory pass (`stance_ik.refine_trajectory`), against 1 per rad^2 of joint angle
 # off the data and 1e5 per m^2 of a pinned point off its anchor. Chosen on legs22 from 1e2-1e5
-# (docs/gait.md, "The reference walk"): from 1e4 the ground force the centre of mass implies
+# (docs/motion.md, "The whole trajectory at once"): from 1e4 the ground force the centre of mass implies
 # never drops under half body weight and lands once per stance; larger costs ankle correlation.
 SMOOTHNESS = 1e4
 
@@ -177,6 +177,8 @@ def build_walk(
     model = body.model
     if not body.free_root:
         raise ConfigError(f"body {body_name!r} has no free root; walking needs one")
+    if not smoothness >= 0:
+        raise ConfigError(f"smoothness must be >= 0 (0: frame by frame only), got {smoothness}")
     table = load_gait_table()
     source_rate = estimate_sample_rate(table)
     n_source = len(table["pelvis_vel_X"])
