@@ -48,10 +48,15 @@ def test_a_setting_with_no_meaning_is_a_clear_error(tmp_path):
 
 
 def test_train_gait_overrides_reach_the_run_config(tmp_path):
+    from biomimic.motion.library import load_motion
+
+    walk = tmp_path / "my_walk.npz"
+    load_motion("walk", "legs22").save(walk)
     args = ["train-gait", "walk-level", "--total-steps", "4096", "--runs-dir", str(tmp_path), "--run-name", "t"]
     assert (
         main(
-            [*args, "--angle-weight", "0.5", "--effort-weight", "0.1", "--max-action-std", "0.05"]
+            [*args, "--motion", str(walk), "--angle-weight", "0.5", "--effort-weight", "0.1"]
+            + ["--max-action-std", "0.05"]
             + ["--angle-joint-weights", "1", "1", "4", "1", "--noise-correlation", "0.9", "--no-progress"]
         )
         == 0
@@ -60,6 +65,14 @@ def test_train_gait_overrides_reach_the_run_config(tmp_path):
     assert cfg["task"]["gait"]["angle_weight"] == 0.5 and cfg["task"]["gait"]["effort_weight"] == 0.1
     assert cfg["task"]["gait"]["angle_joint_weights"] == [1.0, 1.0, 4.0, 1.0]
     assert cfg["ppo"]["max_action_std"] == 0.05 and cfg["ppo"]["noise_correlation"] == 0.9
+    assert cfg["task"]["motion"] == str(walk.resolve())
+
+
+def test_train_gait_names_a_missing_reference_walk(tmp_path):
+    result = _run("train-gait", "walk-level", "--motion", str(tmp_path / "nowalk.npz"), "--runs-dir", str(tmp_path))
+    assert result.returncode == 2
+    assert "nowalk.npz': no such file" in result.stderr and "Traceback" not in result.stderr
+    assert not any(tmp_path.iterdir())
 
 
 def test_train_gait_rejects_tracking_terms_for_the_thesis_recipe(tmp_path):

@@ -51,3 +51,23 @@ def test_a_reference_walk_without_heel_strikes_is_named(monkeypatch):
     monkeypatch.setattr(evaluate, "load_motion", lambda name, body: dataclasses.replace(walk, qpos=qpos))
     with pytest.raises(ConfigError, match="0 right heel strikes by foot height"):
         evaluate.reference_events("legs22", load_body("legs22").model)
+
+
+def test_the_gait_reference_is_the_walk_the_run_tracks(tmp_path):
+    """A run trained on its own walk file (`train-gait --motion`) is compared with that file:
+    the same broken walk, saved to a file, is read and named as the reference."""
+    import dataclasses
+
+    from biomimic.bodies import load_body
+    from biomimic.errors import ConfigError
+    from biomimic.motion.library import load_motion
+    from biomimic.studies.gait import evaluate
+
+    model = load_body("legs22").model
+    walk = load_motion("walk", "legs22")
+    _, events = evaluate.reference_events("legs22", model, "walk")
+    assert len(events["right"].heel_strikes) >= 2
+    sunk = tmp_path / "sunk_walk.npz"
+    dataclasses.replace(walk, qpos=walk.qpos - np.pad([0.0, 0.0, 0.03], (0, walk.qpos.shape[1] - 3))).save(sunk)
+    with pytest.raises(ConfigError, match="reference walk .*sunk_walk.npz has 0 right heel strikes"):
+        evaluate.reference_events("legs22", model, str(sunk))

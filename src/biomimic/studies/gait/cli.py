@@ -26,6 +26,9 @@ class TrainGait:
     'legs22-walk', walk-rough from the shipped 'walk-level')."""
     from_scratch: bool = False
     """Train from random weights instead (walk-level: 14 M steps)."""
+    motion: str = "walk"
+    """The reference walk: 'walk' (the bundled one) or a Motion file, e.g. one `biomimic
+    build-walk` wrote; `gait` and `validate` then compare the policy with that file."""
     total_steps: int | None = None
     curriculum: tuple[float, ...] | None = None
     """Rough-terrain heights (m) trained in turn (default: the preset's, walk-rough 0.02 0.04
@@ -78,6 +81,10 @@ class TrainGait:
         cfg.run_name = self.run_name or f"{self.preset}-{self.recipe}"
         if self.init_from:
             cfg.init_from = self.init_from
+        if self.motion != "walk":
+            if not Path(self.motion).is_file():
+                raise ConfigError(f"--motion {self.motion!r}: no such file (a Motion .npz, or 'walk')")
+            cfg.task = replace(cfg.task, motion=str(Path(self.motion).resolve()))
         if self.total_steps:
             cfg.ppo.total_steps = self.total_steps
         if self.curriculum is not None:

@@ -237,20 +237,25 @@ def cycle_phase_pct(frames: np.ndarray, strikes: np.ndarray) -> np.ndarray:
     return 100.0 * np.remainder(np.asarray(frames, dtype=float) - strikes[0], period) / period
 
 
-def reference_events(body_name: str, model) -> tuple[Motion, dict[str, GaitEvents]]:
-    """The body's bundled walk at the 100 Hz control rate and its gait events per side (a sole
-    point of the foot within 5 mm of the floor is contact)."""
-    walk = load_motion("walk", body_name).resample(100.0, model)
+def reference_events(body_name: str, model, source: str = "walk") -> tuple[Motion, dict[str, GaitEvents]]:
+    """The walk a run tracks (`source`: its task's motion, 'walk' for the body's bundled one)
+    at the 100 Hz control rate and its gait events per side (a sole point of the foot within
+    5 mm of the floor is contact)."""
+    walk = load_motion(source, body_name).resample(100.0, model)
     heights = foot_heights(model, walk.qpos)
     events = {side: detect_events(1000.0 * (heights[:, k] < 0.005), 0.01) for k, side in enumerate(SIDES)}
     for k, (side, ev) in enumerate(events.items()):
         if len(ev.heel_strikes) < 2:  # a swing foot that never rises 5 mm: no cycles to compare with
             raise ConfigError(
-                f"the bundled {body_name} walk has {len(ev.heel_strikes)} {side} heel strikes by foot height "
+                f"the {_walk_name(source, body_name)} has {len(ev.heel_strikes)} {side} heel strikes by foot height "
                 f"(its swing foot stays within 5 mm of the floor; highest {heights[:, k].max():.3f} m): "
                 "rebuild it with more swing clearance (biomimic build-walk --swing-lift)"
             )
     return walk, events
+
+
+def _walk_name(source: str, body_name: str) -> str:
+    return f"bundled {body_name} walk" if source == "walk" else f"reference walk {source}"
 
 
 def reference_cycles(walk: Motion, events: dict[str, GaitEvents], model, opensim_signs: dict) -> dict[str, np.ndarray]:

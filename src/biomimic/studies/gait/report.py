@@ -267,9 +267,9 @@ def evaluate(evaluations: dict[str, tuple[Path, str]], cfg, progress: bool = Tru
     results, reference, walk = {}, None, None
     for label, (run_dir, terrain) in evaluations.items():
         trace, task = rollout(Path(run_dir), terrain, cfg, progress)
-        if reference is None:  # the body's bundled walk, loaded once for every evaluation
+        if reference is None:  # the walk the first run tracks, loaded once for every evaluation
             body = task.body
-            walk, events = reference_events(body.info.name, body.model)
+            walk, events = reference_events(body.info.name, body.model, task.cfg.motion)
             reference = reference_cycles(walk, events, body.model, body.info.opensim_signs)
         results[label] = analyse(trace, task, reference)
         if cfg.start_sweep:

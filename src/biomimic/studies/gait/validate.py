@@ -252,13 +252,14 @@ def _muscle_figures(model, walk: Walk, names, strikes, span, mass: float, speed:
     }
 
 
-def reference_walk(body_name: str, model: mujoco.MjModel, cutoff_hz: float) -> Walk:
-    """The body's bundled walk at 100 Hz with the ground force its centre of mass implies
+def reference_walk(body_name: str, model: mujoco.MjModel, cutoff_hz: float, source: str = "walk") -> Walk:
+    """The walk a run tracks (`source`: its task's motion, 'walk' for the body's bundled one) at
+    100 Hz with the ground force its centre of mass implies
     (a foot within 2 mm of the floor is in contact: the bundled walk's swing foot skims the
     floor at 4 mm, so the gait study's 5 mm would hold it in stance)."""
     from biomimic.motion.library import load_motion
 
-    walk = load_motion("walk", body_name).resample(100.0, model)
+    walk = load_motion(source, body_name).resample(100.0, model)
     contact = foot_heights(model, walk.qpos) < 0.002
     # velocities from the poses themselves, so the joints' accelerations and the centre of
     # mass's (hence the ground force) describe one motion: inverse dynamics then balances
@@ -344,7 +345,8 @@ def validate(run_dir: Path, out_dir: Path, cfg: ValidateConfig, progress: bool =
     policy = pool([analyse_walk(model, info, w, normative, names, cfg.filter_hz) for w in walks])
     policy["episodes"] = len(walks)
     policy["seconds"] = float(np.mean([len(w.qpos) * w.dt for w in walks]))
-    reference = analyse_walk(model, info, reference_walk(info.name, model, cfg.filter_hz), normative, (), cfg.filter_hz)
+    walk = reference_walk(info.name, model, cfg.filter_hz, task.cfg.motion)
+    reference = analyse_walk(model, info, walk, normative, (), cfg.filter_hz)
     policy["against_reference"] = against_reference(policy, reference)
     results = {
         "run": label or str(run_dir),
