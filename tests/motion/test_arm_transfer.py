@@ -55,10 +55,15 @@ def test_the_arms_are_seen_from_the_trunk_wherever_the_person_stands():
 def test_the_bundled_arm_library_is_clean_and_tracks_the_sites():
     library = bundled_motion_path("bimanual").parent
     manifest = json.loads((library / "library.json").read_text())
-    assert {c["clip"] for c in manifest["clips"] if c["split"] == "train"} == {"111_10", "111_11", "111_18"}
-    for clip in ("111_10", "111_11", "111_18"):
+    assert {c["clip"] for c in manifest["clips"] if c["split"] == "train"} == {"111_11", "111_18"}
+    for clip in ("111_11", "111_18"):
         quality = Motion.load(library / f"{clip}.npz").metadata["quality"]
         assert quality["joint_limit_violation_rate"] == 0.0 and quality["site_rmse_m"] < 0.03, (clip, quality)
+        assert quality["max_self_penetration_m"] < 0.02 and quality["max_joint_velocity_rad_s"] < 30, (clip, quality)
+    # The seated get-up's targets hold the right arm 6 cm inside the thorax: kept out, it ends
+    # 5 cm from them, and the clip is flagged rather than trained on.
+    seated = Motion.load(library / "111_10.npz").metadata["quality"]
+    assert seated["max_self_penetration_m"] < 0.02 and seated["reasons"] == ["site_rmse_m 0.05079 > 0.05"]
     assert load_motion("walk", "bimanual").metadata["name"] == "111_18"  # the body's bundled motion: the pick up
 
 

@@ -26,6 +26,10 @@ from biomimic.motion.retarget import RetargetConfig, Retargeter
 # Segment orientations weigh less than for a full-body source (0.05): they keep the forearm's roll
 # and the wrist from flipping without pulling the sites off (2.6 cm on the CMU pick-up, 3.7 at 0.05).
 ARM_ORIENTATION_COST = 0.02
+# Ten times the full-body damping of frame-to-frame change: with the arm held out of the thorax,
+# the IK otherwise turned the forearm over in one frame where the limit let go (68 rad/s on the
+# CMU pick-up; 17 rad/s with this).
+ARM_SMOOTHING_COST = 0.5
 ARM_SITES = tuple(f"mimic_{part}_{side}" for side in ("r", "l") for part in ("shoulder", "elbow", "hand"))
 
 
@@ -113,7 +117,12 @@ def transfer_arms(sources: list[Path], body: str, out: Path, cfg: RetargetConfig
     from biomimic.motion.dataset import summary_row
     from biomimic.motion.library import write_library
 
-    cfg = cfg or RetargetConfig(fit_scale=False, orientation_cost=ARM_ORIENTATION_COST)
+    cfg = cfg or RetargetConfig(
+        fit_scale=False,
+        orientation_cost=ARM_ORIENTATION_COST,
+        smoothing_cost=ARM_SMOOTHING_COST,
+        avoid_self_collision=True,
+    )
     target = load_body(body)
     retargeter = Retargeter(target, cfg)
     out.mkdir(parents=True, exist_ok=True)

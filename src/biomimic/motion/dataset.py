@@ -44,8 +44,8 @@ from biomimic.motion.site_maps import SiteMap, default_map, load_site_map
 SOURCE_SUFFIXES = (".npz", ".bvh", ".amc", ".c3d", ".trc", ".pkl", ".mot", ".sto", ".csv")
 SUMMARY_FIELDS = (
     "clip", "status", "file", "frames", "seconds", "flagged", "joint_limit_violation_rate", "tendon_jump_rate",
-    "site_rmse_m", "ground_shift_m", "max_penetration_m", "max_floating_m", "flight_frames", "foot_skate_m_s",
-    "foot_skate_samples", "max_joint_velocity_rad_s", "pelvis_tilt_deg", "reasons", "error",
+    "site_rmse_m", "ground_shift_m", "max_penetration_m", "max_self_penetration_m", "max_floating_m", "flight_frames",
+    "foot_skate_m_s", "foot_skate_samples", "max_joint_velocity_rad_s", "pelvis_tilt_deg", "reasons", "error",
 )  # fmt: skip
 
 

@@ -93,6 +93,67 @@ def collision_geoms(model: mujoco.MjModel, body_prefixes: tuple[str, ...]) -> np
     return np.array(ids, dtype=np.int64)
 
 
+def _dof_chain(model: mujoco.MjModel, body: int) -> frozenset[int]:
+    dofs: set[int] = set()
+    while body > 0:
+        dofs.update(range(model.body_dofadr[body], model.body_dofadr[body] + model.body_dofnum[body]))
+        body = model.body_parentid[body]
+    return frozenset(dofs)
+
+
+def self_collision_pairs(model: mujoco.MjModel) -> list[tuple[int, int, float]]:
+    """(geom, geom, allowed depth) for each pair of a body's parts that its simulation collides
+    (explicit `<pair>`s, and contype/conaffinity under MuJoCo's parent and exclude filters) and
+    that a pose can move against each other (not welded together), the floor aside. The allowed
+    depth is how far the pair overlaps in the default pose (MyoSuite's humerus sits 2 cm into the
+    thorax by design), 0 for pairs apart there. Written here because mink's collision limit takes
+    pairs but does not say which of a model's are real."""
+    filter_parent = not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT
+    excluded = set(model.exclude_signature.tolist())
+    geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0]
+    chains = {b: _dof_chain(model, b) for b in set(model.geom_bodyid[geoms].tolist())}
+
+    def filtered(a: int, b: int) -> bool:
+        ba, bb = int(model.geom_bodyid[a]), int(model.geom_bodyid[b])
+        return (
+            not (model.geom_contype[a] & model.geom_conaffinity[b] or model.geom_contype[b] & model.geom_conaffinity[a])
+            or (filter_parent and (model.body_parentid[ba] == bb or model.body_parentid[bb] == ba))
+            or ((min(ba, bb) << 16) + max(ba, bb)) in excluded
+        )
+
+    candidates = {tuple(sorted((int(a), int(b)))) for a, b in zip(model.pair_geom1, model.pair_geom2, strict=True)}
+    candidates |= {(a, b) for i, a in enumerate(geoms) for b in geoms[i + 1 :] if not filtered(a, b)}
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    pairs = []
+    for a, b in sorted(candidates):
+        ba, bb = int(model.geom_bodyid[a]), int(model.geom_bodyid[b])
+        if ba and bb and chains[ba] != chains[bb]:
+            rest = mujoco.mj_geomDistance(model, data, a, b, 0.0, None)
+            pairs.append((a, b, max(0.0, -rest)))
+    return pairs
+
+
+def deepest_self_penetration(model: mujoco.MjModel, qpos: np.ndarray, pairs: list[tuple[int, int, float]]) -> float:
+    """How far (m) one part of the body goes into another over the poses `qpos`, beyond each
+    pair's allowed depth (`self_collision_pairs`); 0 when none does."""
+    if not pairs:
+        return 0.0
+    a, b, allowed = (np.array(c) for c in zip(*pairs, strict=True))
+    a, b = a.astype(int), b.astype(int)
+    reach = model.geom_rbound[a] + model.geom_rbound[b]
+    data = mujoco.MjData(model)
+    deepest = 0.0
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        near = np.flatnonzero(np.linalg.norm(data.geom_xpos[a] - data.geom_xpos[b], axis=1) < reach)
+        for k in near:
+            depth = -mujoco.mj_geomDistance(model, data, int(a[k]), int(b[k]), 0.0, None) - allowed[k]
+            deepest = max(deepest, depth)
+    return deepest
+
+
 def lowest_local_point(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.ndarray:
     """The point of `geom`'s surface lowest in the world, in the geom's own frame."""
     R = data.geom_xmat[geom].reshape(3, 3)

@@ -8,7 +8,14 @@ import mujoco
 import numpy as np
 
 from biomimic.bodies.registry import independent_joints
-from biomimic.motion.kinematics import SCALAR_JOINTS, collision_geoms, finite_difference_qvel, lowest_local_point
+from biomimic.motion.kinematics import (
+    SCALAR_JOINTS,
+    collision_geoms,
+    deepest_self_penetration,
+    finite_difference_qvel,
+    lowest_local_point,
+    self_collision_pairs,
+)
 from biomimic.motion.signals import true_runs
 
 GRAVITY = 9.81
@@ -144,6 +151,9 @@ class QualityThresholds:
     max_tendon_jump_rate: float = 0.01
     max_site_rmse_m: float = 0.05
     max_penetration_m: float = 0.02
+    max_self_penetration_m: float = 0.02
+    """Beyond what the model's parts overlap in its default pose: no simulated body reaches a
+    pose with an arm inside its trunk, so tracking it fails by that much."""
     max_floating_m: float = 0.10
     stance_band_m: float = 0.02
     """A foot whose lowest point is this close to the floor, and no higher than the other, is in
@@ -175,6 +185,7 @@ class RetargetQuality:
     flight_frames: int = 0  # frames of ballistic flight (running, jumping), where floating is right
     pelvis_tilt_deg: float = 0.0  # median forward tilt of the pelvis from its standing orientation
     hip_flexion_deg: tuple[float, float] = (0.0, 0.0)  # 5th and 95th percentiles over both hips and the clip
+    max_self_penetration_m: float = 0.0  # deepest one body part goes into another (an arm into the trunk)
     flagged: bool = False
     reasons: tuple[str, ...] = ()
 
@@ -312,12 +323,14 @@ def retarget_quality(
         ground_shift_m=float(np.abs(shift).mean()),
         foot_skate_samples=skate_samples,
         flight_frames=int(flight.sum()),
+        max_self_penetration_m=deepest_self_penetration(model, qpos, self_collision_pairs(model)),
     )
     limits = {
         "joint_limit_violation_rate": th.max_joint_limit_violation_rate,
         "tendon_jump_rate": th.max_tendon_jump_rate,
         "site_rmse_m": th.max_site_rmse_m,
         "max_penetration_m": th.max_penetration_m,
+        "max_self_penetration_m": th.max_self_penetration_m,
         "max_floating_m": th.max_floating_m,
         "foot_skate_m_s": th.max_foot_skate_m_s,
         "max_joint_velocity_rad_s": th.max_joint_velocity_rad_s,

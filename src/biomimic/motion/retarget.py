@@ -22,7 +22,7 @@ import numpy as np
 from biomimic.bodies.registry import independent_joints
 from biomimic.bodies.scene import Body
 from biomimic.errors import MotionFormatError
-from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, site_poses
+from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, self_collision_pairs, site_poses
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import QualityThresholds, foot_heights, has_feet, pelvis_tilt, retarget_quality
@@ -61,6 +61,10 @@ class RetargetConfig:
     smoothing_cost: float = 0.05
     """Damping of the per-frame change: frame-to-frame smoothness."""
     joint_limits: bool = True
+    avoid_self_collision: bool = False
+    """Keep the body's parts from moving into each other (mink's collision limit over the pairs
+    its simulation collides, `self_collision_pairs`): a reference pose with an arm inside the
+    trunk is one no simulated body can reach, and its tracking error stays that deep."""
     equality_constraints: bool = True
     """Keep the model's coupled joints (knee translations, moving via-points) on their couplings."""
     iterations: int = 20
@@ -181,6 +185,25 @@ def resample_markers(markers: MarkerSet, fps: float) -> MarkerSet:
     return MarkerSet(fps, list(markers.names), pos, rot, markers.source, dict(markers.metadata))
 
 
+def self_collision_limits(ik_model: mujoco.MjModel) -> list[mink.CollisionAvoidanceLimit]:
+    """mink collision limits over the body's colliding pairs, one per allowed depth (pairs that
+    overlap in the default pose may overlap that much). mink keeps only pairs that pass the
+    contype/conaffinity test, and models such as MyoSuite's collide through explicit `<pair>`s
+    instead, so the IK's own copy of the model is given the bits its pairs need."""
+    by_depth: dict[float, list] = {}
+    for a, b, depth in self_collision_pairs(ik_model):
+        for g in (a, b):
+            ik_model.geom_contype[g] |= 1
+            ik_model.geom_conaffinity[g] |= 1
+        by_depth.setdefault(round(depth, 3), []).append(([a], [b]))
+    return [
+        mink.CollisionAvoidanceLimit(
+            ik_model, pairs, minimum_distance_from_collisions=-depth, collision_detection_distance=0.03
+        )
+        for depth, pairs in by_depth.items()
+    ]
+
+
 class Retargeter:
     """IK for one body; reusable across clips (the model and tasks are built once)."""
 
@@ -207,6 +230,8 @@ class Retargeter:
         self.site_names = [n for n, _ in body.info.mimic_sites]
         self.site_ids = body.mimic_site_ids
         self.limits = [mink.ConfigurationLimit(ik_model)] if self.cfg.joint_limits else []
+        if self.cfg.avoid_self_collision:
+            self.limits += self_collision_limits(ik_model)
         self.equality = (
             mink.EqualityConstraintTask(ik_model, cost=100.0)
             if self.cfg.equality_constraints and ik_model.neq

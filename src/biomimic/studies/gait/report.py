@@ -243,7 +243,7 @@ def write_report(
     ref_note = next(iter(reference.values()), np.zeros((0, 0)))
     lines += [
         "",
-        f"Reference: the body's bundled walk ({len(ref_note)} cycles of one measured subject, so its SD band is "
+        f"Reference: the walk the policy tracks ({len(ref_note)} cycles of one measured subject, so its SD band is "
         "nearly zero; the grey band is widened by 0.3 deg to stay visible). Events: contact when a foot's "
         "vertical force passes 20 N (off below 10 N); cycles from heel strike to heel strike, 0-100 %.",
     ]

@@ -101,7 +101,8 @@ def write_report(results: dict, out_dir: Path) -> Path:
         "",
         f"Policy: {p['episodes']} episodes on level ground, {p['seconds']:.1f} s on average "
         "(cut where one fell, turned or stalled); "
-        "reference: the bundled walk it tracks, its ground force implied by its centre of mass. "
+        "reference: the walk it tracks (the bundled one unless trained with `--motion`), its ground force "
+        "implied by its centre of mass. "
         f"Normative sagittal curves: {results['normative']['sagittal']}; muscle timing: "
         f"{results['normative']['timing']}. Written by `biomimic validate` (figures in validation.json).",
         "",
