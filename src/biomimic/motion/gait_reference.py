@@ -108,10 +108,11 @@ VELOCITY_SMOOTHING_S = 0.015
 # never drops under half body weight and lands once per stance; larger costs ankle correlation.
 SMOOTHNESS = 1e4
 # The centre-of-mass term and the mid-swing lift per body (`build_walk`'s defaults, so that
-# `biomimic build-walk` rebuilds the bundled files): off for every body so far. legs22's shipped
-# walking policies track its walk as it is; on myolegs (and so myofullbody) the term's walk puts
-# one foot through the other in mid-swing (docs/motion.md, "The centre of mass's path").
-COM_OPTIONS: dict[str, tuple[float, float]] = {}
+# `biomimic build-walk` rebuilds the bundled files): on for legs22 since 2026-12-24 (its implied
+# ground force double-peaked, 1.0-1.3 BW, trough 0.76; the shipped walk-level and walk-rough track
+# that walk); off for myolegs (and so myofullbody), where the term's walk puts one foot through
+# the other in mid-swing (docs/motion.md, "The centre of mass's path").
+COM_OPTIONS: dict[str, tuple[float, float]] = {"legs22": (1.0, 0.02)}
 
 
 def smooth_periodic(x: np.ndarray, sigma: float) -> np.ndarray:
