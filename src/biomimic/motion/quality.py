@@ -289,9 +289,11 @@ def retarget_quality(
     has_feet: bool = True,
     forward_axis=(0.0, -1.0, 0.0),
     qvel: np.ndarray | None = None,
+    self_pairs: list[tuple[int, int, float]] | None = None,
 ) -> RetargetQuality:
     """The per-clip report: `site_pos` (T, S, 3) are the body's mimic sites, `targets` the
-    MarkerSet (named by mimic site) the IK tracked."""
+    MarkerSet (named by mimic site) the IK tracked; `self_pairs` the model's
+    `self_collision_pairs` when the caller has them (a retargeter reuses them clip after clip)."""
     th = thresholds or QualityThresholds()
     idx = [site_names.index(n) for n in targets.names]
     error = site_pos[:, idx] - targets.positions
@@ -323,7 +325,9 @@ def retarget_quality(
         ground_shift_m=float(np.abs(shift).mean()),
         foot_skate_samples=skate_samples,
         flight_frames=int(flight.sum()),
-        max_self_penetration_m=deepest_self_penetration(model, qpos, self_collision_pairs(model)),
+        max_self_penetration_m=deepest_self_penetration(
+            model, qpos, self_collision_pairs(model) if self_pairs is None else self_pairs
+        ),
     )
     limits = {
         "joint_limit_violation_rate": th.max_joint_limit_violation_rate,

@@ -245,6 +245,7 @@ class Retargeter:
         self.posture.set_target(ik_model.qpos0)
         self.damping = mink.DampingTask(ik_model, cost=self.cfg.smoothing_cost)
         self.fps = self.cfg.fps or body.control_hz
+        self.self_pairs = self_collision_pairs(self.model)  # for each clip's quality report
         self.forward_axis = np.asarray(body.info.forward_axis, dtype=np.float64)
 
     # --- IK ------------------------------------------------------------------------------
@@ -571,6 +572,6 @@ class Retargeter:
         motion = Motion.from_poses(self.body, qpos, self.fps, metadata)
         motion.metadata["quality"] = retarget_quality(
             self.model, qpos, self.fps, motion.site_pos, targets, self.site_names, self.thresholds,
-            self.has_feet, self.forward_axis, motion.qvel,
+            self.has_feet, self.forward_axis, motion.qvel, self.self_pairs,
         ).as_dict()  # fmt: skip
         return motion
