@@ -6,6 +6,7 @@ import shutil
 import socket
 import subprocess
 import sys
+import threading
 import time
 
 import imageio.v2 as imageio
@@ -62,29 +63,46 @@ def test_the_scene_holds_every_visible_geom_of_a_motion_a_policy_and_a_pair():
         viewer.close()
 
 
+def _screenshot(url: str, shot, profile, budget_ms: int) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--window-size=800,600",
+         f"--virtual-time-budget={budget_ms}", f"--screenshot={shot}", url],
+        capture_output=True, text=True, timeout=180,
+    )  # fmt: skip
+
+
 def test_chromium_loads_the_viewer_and_renders_the_body(tmp_path):
     port = _free_port()
     cli = [sys.executable, "-m", "biomimic.cli", "view", "walk", "--body", "legs22", "--port", str(port),
-           "--serve-seconds", "90"]  # fmt: skip
+           "--serve-seconds", "300"]  # fmt: skip
     server = subprocess.Popen(cli, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(server.stdout), daemon=True)
+    reader.start()
     try:
-        lines = []
         deadline = time.time() + 60
         while time.time() < deadline and not any("serving at" in line for line in lines):
-            lines.append(server.stdout.readline())
+            time.sleep(0.2)
         assert any("serving at" in line for line in lines), "".join(lines)
         assert any(f"1 x {len(visible_geoms(load_body('legs22').model))} meshes" in line for line in lines), lines
-        shot = tmp_path / "view.png"
-        browser = subprocess.run(
-            [CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}", "--window-size=800,600",
-             "--virtual-time-budget=15000", f"--screenshot={shot}", f"http://localhost:{port}"],
-            capture_output=True, text=True, timeout=120,
-        )  # fmt: skip
-        assert shot.is_file(), browser.stderr[-2000:]
+        # Chromium's virtual-time budget can run out before the page's scripts have opened the
+        # websocket on a busy two-core machine (CI saw it once): a page that never connected is
+        # loaded again with a longer budget, and the test asks only that one load connected.
+        connected = False
+        for attempt, budget_ms in enumerate((15000, 30000, 60000)):
+            before = sum("connected" in line for line in list(lines))
+            shot = tmp_path / f"view{attempt}.png"
+            browser = _screenshot(f"http://localhost:{port}", shot, tmp_path / f"profile{attempt}", budget_ms)
+            assert shot.is_file(), browser.stderr[-2000:]
+            time.sleep(1.0)  # the server prints the connection from its own thread
+            connected = sum("connected" in line for line in list(lines)) > before
+            if connected:
+                break
     finally:
         server.terminate()
-        rest, _ = server.communicate(timeout=30)
-    assert "client 0 connected" in "".join(lines) + rest  # the page loaded and opened its websocket
+        server.wait(timeout=30)
+        reader.join(timeout=10)
+    assert connected, "".join(lines)  # the page loaded and opened its websocket
     image = imageio.imread(shot)[..., :3].astype(float)
     assert image.shape[:2] == (600, 800)
     # Not blank, and the body in it: white background and grey grid aside, the muscle paths of a
