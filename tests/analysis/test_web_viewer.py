@@ -2,6 +2,7 @@
 reference ghost of a policy), and a real headless Chromium loads the page, opens its websocket
 and renders a non-blank picture of it."""
 
+import re
 import shutil
 import socket
 import subprocess
@@ -63,6 +64,11 @@ def test_the_scene_holds_every_visible_geom_of_a_motion_a_policy_and_a_pair():
         viewer.close()
 
 
+def _connections(lines: list[str]) -> int:
+    """How many pages opened their websocket: the viewer's own line per client."""
+    return sum(bool(re.match(r"client \d+ connected \(", line)) for line in list(lines))
+
+
 def _screenshot(url: str, shot, profile, budget_ms: int) -> subprocess.CompletedProcess:
     return subprocess.run(
         [CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--window-size=800,600",
@@ -90,12 +96,12 @@ def test_chromium_loads_the_viewer_and_renders_the_body(tmp_path):
         # loaded again with a longer budget, and the test asks only that one load connected.
         connected = False
         for attempt, budget_ms in enumerate((15000, 30000, 60000)):
-            before = sum("connected" in line for line in list(lines))
+            before = _connections(lines)
             shot = tmp_path / f"view{attempt}.png"
             browser = _screenshot(f"http://localhost:{port}", shot, tmp_path / f"profile{attempt}", budget_ms)
             assert shot.is_file(), browser.stderr[-2000:]
             time.sleep(1.0)  # the server prints the connection from its own thread
-            connected = sum("connected" in line for line in list(lines)) > before
+            connected = _connections(lines) > before
             if connected:
                 break
     finally:
