@@ -70,6 +70,9 @@ class Eval:
     checkpoint: str = "latest.pt"
     out: Path | None = None
 
+    whole_clips: bool = False
+    """Environment i plays clip i mod K from its first frame (PHC's protocol) instead of from a
+    random phase; either way an episode succeeds when it tracks episode_steps or to its clip's end."""
     pair_conditions: bool = True
     """A pair run: also evaluate under unseen recipient dynamics and the baselines."""
     sample_actions: bool = False
@@ -98,7 +101,9 @@ class Eval:
             )
             print(table(result))
         else:
-            result = evaluate(run, self.num_envs, self.episode_steps, self.seed, self.checkpoint)
+            result = evaluate(
+                run, self.num_envs, self.episode_steps, self.seed, self.checkpoint, whole_clips=self.whole_clips
+            )
             print(json.dumps(result, indent=2))
         path = write_eval(result, out)
         print(f"written: {path}")
@@ -298,6 +303,30 @@ class BenchRetarget:
         rows = run_retarget_benchmark(self.config)
         if self.config.out:
             _write_csv(self.config.out, rows)
+
+
+@dataclass
+class AddSeat:
+    """Give a motion that starts seated (a get-up from a chair) the seat it sits on, inferred
+    from its seated frames (`motion/seat.py`), so tracking it simulates the chair. Writes the
+    motion with the seat in its metadata (in place unless --out)."""
+
+    path: tyro.conf.Positional[Path]
+    out: Path | None = None
+
+    def execute(self) -> None:
+        import dataclasses as dc
+
+        from biomimic.bodies import load_body
+        from biomimic.motion import Motion
+        from biomimic.motion.seat import infer_seat
+
+        motion = Motion.load(self.path)
+        body = load_body(motion.body)
+        motion.check_body(body.model)
+        seat = infer_seat(motion, body.model)
+        dc.replace(motion, metadata={**motion.metadata, "seat": seat.as_metadata()}).save(self.out or self.path)
+        print(json.dumps({"motion": str(self.out or self.path), "seat": seat.as_metadata()}))
 
 
 @dataclass
@@ -554,6 +583,7 @@ COMMANDS = {
     "bench": Bench,
     "bench-retarget": BenchRetarget,
     "motion-info": MotionInfo,
+    "add-seat": AddSeat,
     "build-walk": BuildWalk,
     "retarget": Retarget,
     "retarget-pair": RetargetPair,

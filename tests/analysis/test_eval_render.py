@@ -1,14 +1,17 @@
 import json
 
 import imageio.v3 as iio
+import numpy as np
 import pytest
 
 from biomimic.analysis.evaluate import evaluate
 from biomimic.analysis.plots import plot_learning_curves
 from biomimic.analysis.render import render
+from biomimic.bodies import load_body
 from biomimic.cli import main
 from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig, train
+from biomimic.motion import Motion
 from biomimic.tasks import ImitationConfig
 
 
@@ -94,3 +97,27 @@ def test_the_video_colours_muscle_paths_by_activation():
     rest, active = tendon_rgba(0.0), tendon_rgba(1.0)
     assert len(rest) > 20 and len(rest) == len(active)
     assert (rest[:, 2] > rest[:, 0] + 0.5).all() and (active[:, 0] > active[:, 2] + 0.5).all()
+
+
+def test_a_whole_clip_tracked_to_its_end_is_a_success(tmp_path):
+    """A clip shorter than the evaluation's episode succeeds by reaching its end: a humanoid
+    standing still for 1.3 s, held by an untrained policy acting around the reference."""
+    body = load_body("humanoid")
+    still = Motion.from_poses(body, np.tile(body.model.qpos0, (40, 1)), 30.0, {"name": "still"})
+    task = ImitationConfig(
+        body="humanoid", motion=str(still.save(tmp_path / "still.npz")), num_envs=2, nthread=1, action_mode="reference"
+    )
+    run = train(
+        TrainConfig(
+            task=task,
+            runs_dir=str(tmp_path / "runs"),
+            run_name="still",
+            ppo=PPOConfig(total_steps=64, rollout_steps=16, width=32, blocks=1, init_log_std=-4.0),
+            progress=False,
+        )
+    )
+    result = evaluate(run, num_envs=2, episode_steps=300, progress=False, whole_clips=True)
+    assert result["starts"] == "whole clips" and result["episode_length_mean"] == 40 - 1 - 10  # the lookahead
+    assert result["success_rate"] == 1.0 and "mean_muscle_activation" not in result  # PD targets are not activations
+    assert result["per_clip"] == {"still": {"episodes": 2, "success_rate": 1.0, "frame_coverage": 1.0}}
+    assert evaluate(run, num_envs=2, episode_steps=10, progress=False, whole_clips=True)["episode_length_mean"] == 10

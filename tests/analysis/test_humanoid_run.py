@@ -19,7 +19,7 @@ def test_the_humanoid_tracks_trains_and_renders(tmp_path):
     # Action 0 asks every joint for the middle of its range: PD targets, not excitations.
     result = task.step({task.agent: torch.zeros(4, 69)})
     middle = torch.as_tensor(task.body.model.actuator_ctrlrange.mean(axis=1), dtype=torch.float32)
-    torch.testing.assert_close(task.ctrl_low + 0.5 * task.ctrl_span, middle)
+    torch.testing.assert_close(task.actions.controls(torch.zeros(4, 69)), middle.expand(4, -1))
     assert torch.isfinite(result.reward[task.agent]).all()
     cfg = TrainConfig(
         task=ImitationConfig(body=RECIPIENT, motion=str(rise), num_envs=4, nthread=2),

@@ -195,3 +195,15 @@ def test_reset_at_given_start_frames(task):
         task.reset(torch.tensor([0, 1]))
     with pytest.raises(ConfigError, match="starts"):
         task.reset(torch.full((6,), int(task.ref.lengths[0])))
+
+
+def test_episodes_start_at_the_clip_and_frame_asked_for():
+    task = make_task(ImitationConfig(body="humanoid", motion="cmu", num_envs=3, nthread=1))
+    lengths = [int(n) for n in task.ref.lengths]
+    task.reset(starts=torch.tensor([0, 5, lengths[2] - 1]), clips=torch.tensor([1, 0, 2]))
+    assert task.clip.tolist() == [1, 0, 2] and task.start.tolist() == [0, 5, lengths[2] - 1]
+    torch.testing.assert_close(task.sim.state().qpos[0], task.ref.at(task.start, task.clip, ("qpos",)).qpos[0])
+    with pytest.raises(ConfigError, match="clips must be 3 indices in \\[0, 3\\)"):
+        task.reset(starts=torch.zeros(3, dtype=torch.long), clips=torch.tensor([0, 1, 3]))
+    with pytest.raises(ConfigError, match="frames within their clips"):
+        task.reset(starts=torch.tensor([lengths[1], 0, 0]), clips=torch.tensor([1, 0, 0]))

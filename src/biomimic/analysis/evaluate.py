@@ -18,40 +18,62 @@ def evaluate(
     seed: int = 1234,
     checkpoint: str = "latest.pt",
     progress: bool = True,
+    whole_clips: bool = False,
 ) -> dict:
-    """One episode per environment, each from a random phase of the reference.
+    """One episode per environment, each from a random phase of the reference, or with
+    `whole_clips` environment i plays clip i % K from its first frame (PHC's protocol).
 
-    success rate: episodes that last `episode_steps` without an early termination;
-    frame coverage: mean fraction of the `episode_steps` reference frames tracked before failing.
+    success rate: episodes that track their horizon without an early termination, the horizon
+    being `episode_steps` or, where the clip ends sooner, the clip's end ("10 s or the whole
+    clip"); frame coverage: mean fraction of its horizon an episode tracked before failing.
     Errors are averaged over the frames each episode was alive.
     """
     _, task, policies = load_policy(Path(run_dir), num_envs, episode_steps, seed, checkpoint)
-    alive = torch.ones(num_envs, dtype=torch.bool)
+    if whole_clips:
+        clips = torch.arange(num_envs) % len(task.clip_names)
+        obs = task.reset(starts=torch.zeros(num_envs, dtype=torch.long), clips=clips)
+    else:
+        obs = task.reset()
+    clip = task.clip.clone()
+    horizon = task.steps_left_in_clip().clamp(1, episode_steps).float()
+    alive, failed = torch.ones(num_envs, dtype=torch.bool), torch.zeros(num_envs, dtype=torch.bool)
     length = torch.zeros(num_envs)
     sums: dict[str, torch.Tensor] = {}
-    for step in play(task, policies, task.reset(), episode_steps, progress, "eval"):
+    for step in play(task, policies, obs, episode_steps, progress, "eval"):
         for key, value in step.result.metrics.items():
             value = torch.where(alive, torch.nan_to_num(value), torch.zeros_like(value))
             sums[key] = sums.get(key, torch.zeros(num_envs)) + value
         length += alive.float()
+        failed |= alive & step.result.terminated
         alive &= ~(step.result.terminated | step.result.truncated)
         if not alive.any():
             break
-    succeeded = length >= episode_steps
+    succeeded = ~failed & (length >= horizon)
     per_frame = {k: float((v / length.clamp_min(1)).mean()) for k, v in sums.items()}
+    per_clip = {
+        name: {
+            "episodes": int(mine.sum()),
+            "success_rate": float(succeeded[mine].float().mean()),
+            "frame_coverage": float((length[mine] / horizon[mine]).mean()),
+        }
+        for c, name in enumerate(task.clip_names)
+        if (mine := clip == c).any()
+    }
     return {
         "run": str(run_dir),
         "checkpoint": checkpoint,
         "episodes": num_envs,
         "episode_steps": episode_steps,
+        "starts": "whole clips" if whole_clips else "random phases",
         "success_rate": float(succeeded.float().mean()),
-        "frame_coverage": float((length / episode_steps).mean()),
+        "frame_coverage": float((length / horizon).mean()),
         "episode_length_mean": float(length.mean()),
         "joint_angle_error_deg": per_frame["joint_error_deg"],
         "joint_velocity_error_deg_s": per_frame["joint_velocity_error_deg_s"],
         "relative_site_error_cm": per_frame["site_error_cm"],
         "root_error_cm": per_frame["root_error_cm"],
-        "mean_muscle_activation": per_frame["muscle_activation"],
+        **({"mean_muscle_activation": per_frame["muscle_activation"]} if "muscle_activation" in per_frame else {}),
+        "per_clip": per_clip,
     }
 
 

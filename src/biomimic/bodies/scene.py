@@ -191,18 +191,20 @@ class Body:
         }
 
 
-def build_spec(name: str, floor: Floor | None = None) -> mujoco.MjSpec:
+def build_spec(name: str, floor: Floor | None = None, boxes: tuple[tuple[str, Box], ...] = ()) -> mujoco.MjSpec:
     info = body_info(name)
     spec = info.build()
     add_mimic_sites(spec, info)
     _add_environment(spec, floor or Floor())
+    _add_boxes(spec, dict(boxes))
     return spec
 
 
 @functools.lru_cache(maxsize=8)
-def load_body(name: str, floor: Floor | None = None) -> Body:
-    """Build and compile a body in its scene (cached: compiling the full body takes a second)."""
-    return Body(info=body_info(name), model=compile_spec(build_spec(name, floor)))
+def load_body(name: str, floor: Floor | None = None, boxes: tuple[tuple[str, Box], ...] = ()) -> Body:
+    """Build and compile a body in its scene (cached: compiling the full body takes a second),
+    with static `boxes` (name, box) such as the seat a clip sits on."""
+    return Body(info=body_info(name), model=compile_spec(build_spec(name, floor, boxes)))
 
 
 @dataclass
@@ -269,11 +271,7 @@ def build_scene(
         frame = spec.worldbody.add_frame(pos=list((positions or {}).get(name, (0.0, 0.0, 0.0))))
         spec.attach(child, prefix=f"{name}/", frame=frame)
     _add_environment(spec, floor or Floor())
-    for name, box in (boxes or {}).items():
-        spec.worldbody.add_geom(
-            name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(box.center), size=list(box.half_size),
-            rgba=[0.55, 0.45, 0.35, 1.0], friction=[1.0, 0.005, 0.0001],
-        )  # fmt: skip
+    _add_boxes(spec, boxes or {})
     model = compile_spec(spec)
     indices, site, foot = {}, 0, 0
     for name, info in infos.items():
@@ -281,6 +279,14 @@ def build_scene(
         site, foot = site + len(index.site_ids), foot + len(index.foot_sensor_adr)
         indices[name] = index
     return Scene(model, indices, first.control_hz)
+
+
+def _add_boxes(spec: mujoco.MjSpec, boxes: dict[str, Box]) -> None:
+    for name, box in boxes.items():
+        spec.worldbody.add_geom(
+            name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(box.center), size=list(box.half_size),
+            rgba=[0.55, 0.45, 0.35, 1.0], friction=[1.0, 0.005, 0.0001],
+        )  # fmt: skip
 
 
 def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import os
 import sys
 import time
@@ -140,6 +141,7 @@ class Trainer:
         where this task observes terms the run's policy did not (e.g. the gait phase)."""
         run = runs.resolve_run(run)
         start = runs.load_checkpoint(run)
+        check_same_actions(run, self.cfg.task)
         out = {}
         for agent, saved in saved_groups(start, self.task.agents, share_one=True).items():
             group = self.groups[agent]
@@ -369,6 +371,20 @@ def _say(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+def check_same_actions(run: Path, task) -> None:
+    """A policy's actions mean what its run's `action_mode` made them mean (runs before the
+    setting: 'absolute'); fine-tuned under another, it would start from nonsense."""
+    path = run / runs.CONFIG
+    given = json.loads(path.read_text()).get("task", {}) if path.is_file() else {}
+    theirs = (given.get("action_mode", "absolute"), given.get("action_scale", 0.5))
+    ours = (task.action_mode, task.action_scale)
+    if theirs[0] != ours[0] or (ours[0] == "reference" and theirs[1] != ours[1]):
+        raise ConfigError(
+            f"{run}: its policy acts with action_mode {theirs[0]!r} (scale {theirs[1]}), this task with "
+            f"{ours[0]!r} (scale {ours[1]}): set --task.action-mode and --task.action-scale as that run did"
+        )
+
+
 def train(cfg: TrainConfig) -> Path:
     """A new run. A folder that holds a complete checkpoint is refused (resume it instead); one
     killed before its first checkpoint is started over. Under `torchrun` every rank trains and
@@ -377,6 +393,7 @@ def train(cfg: TrainConfig) -> Path:
     check_train_config(cfg)
     if cfg.init_from:  # a bad starting policy fails before a folder is made or a task built
         runs.load_checkpoint(runs.resolve_run(cfg.init_from))
+        check_same_actions(runs.resolve_run(cfg.init_from), cfg.task)
     world = init_world(cfg.task.device)
     run_dir = Path(cfg.runs_dir) / agree(cfg.run_name or default_run_name(cfg), world)
     crash_point("start")

@@ -13,16 +13,15 @@ thighs rest on the box top until lift-off. Phases (s): reach 1.0, lean 0.8, rise
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from biomimic.bodies import load_body
-from biomimic.bodies.scene import Box
 from biomimic.motion.kinematics import site_poses
 from biomimic.motion.motion import Motion
 from biomimic.motion.pair import PairMotion
+from biomimic.motion.seat import Seat
 
 RECIPIENT = "humanoid:height=1.68,mass=62,sex=female"
 SUPPORTER = "humanoid:height=1.78,mass=76,sex=male"
@@ -43,29 +42,6 @@ def _arms(forward: bool) -> dict[str, float]:
             out[f"{side}_shoulder_x"] = -sign * math.radians(80.0)
             out[f"{side}_elbow_z"] = -sign * math.radians(10.0)
     return out
-
-
-@dataclass(frozen=True)
-class Seat:
-    """The box the recipient sits on (world frame): its top's height and x extent, its width."""
-
-    height: float
-    x_min: float
-    x_max: float
-    width: float = 0.5
-
-    def as_metadata(self) -> dict:
-        return {"type": "box", "height": self.height, "x": [self.x_min, self.x_max], "width": self.width}
-
-    def box(self) -> Box:
-        """The seat as a scene box (`bodies.scene.build_scene(..., boxes={"seat": ...})`)."""
-        center = (0.5 * (self.x_min + self.x_max), 0.0, 0.5 * self.height)
-        return Box(center, (0.5 * (self.x_max - self.x_min), 0.5 * self.width, 0.5 * self.height))
-
-    @staticmethod
-    def of(pair: PairMotion) -> Seat:
-        meta = pair.metadata["seat"]
-        return Seat(float(meta["height"]), float(meta["x"][0]), float(meta["x"][1]), float(meta["width"]))
 
 
 def smooth(u: np.ndarray) -> np.ndarray:

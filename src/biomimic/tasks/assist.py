@@ -21,14 +21,15 @@ import torch
 
 from biomimic.bodies import Body, load_body
 from biomimic.bodies.entity import EntityIndex
-from biomimic.bodies.registry import action_ranges
 from biomimic.bodies.scene import Scene, build_scene
 from biomimic.errors import ConfigError
-from biomimic.motion.help_up import Seat, help_up_pair
+from biomimic.motion.help_up import help_up_pair
 from biomimic.motion.pair import PairMotion
+from biomimic.motion.seat import Seat
 from biomimic.sim import Simulator
 from biomimic.sim.base import EntityState
 from biomimic.sim.factory import make_simulator
+from biomimic.tasks.actions import ActionMap, action_map
 from biomimic.tasks.geometry import heading_rotation, quat_to_mat
 from biomimic.tasks.impairment import Impairment, impairment_scales
 from biomimic.tasks.interface import Episodes, LazyObs, StepResult
@@ -85,8 +86,7 @@ class _Role:
     ref: ReferenceTrajectory
     index: BodyIndex
     recipe: Recipe
-    ctrl_low: torch.Tensor
-    ctrl_span: torch.Tensor
+    actions: ActionMap
     qpos: torch.Tensor  # its scene qpos columns
     qvel: torch.Tensor
     actuators: torch.Tensor  # its scene actuator ids
@@ -140,7 +140,6 @@ class AssistTask:
         ref = ReferenceTrajectory(motions, body.model, body.mimic_site_ids, self.dt, dev, relative)
         sites = [s for s, _ in body.info.mimic_sites]
         setup = RecipeSetup(name, entity, True, sites, len(entity.foot_sensor_adr), ref, dev, role=name)
-        ranges = torch.as_tensor(action_ranges(model, entity.actuators), dtype=torch.float32, device=dev)
         touch = [model.sensor_adr[model.sensor(entity.prefix + s).id] for s in CONTACT_SENSORS]
         act = entity.num_actuators
         return _Role(
@@ -151,8 +150,7 @@ class AssistTask:
             ref=ref,
             index=BodyIndex(_columns(entity.joint_q, dev), _columns(entity.joint_v, dev), free_root=True),
             recipe=build_recipe(self.cfg, setup),
-            ctrl_low=ranges[:, 0],
-            ctrl_span=ranges[:, 1] - ranges[:, 0],
+            actions=action_map(model, entity.actuators, entity.qpos, self.cfg, name, dev),
             qpos=_columns(entity.qpos, dev),
             qvel=_columns(entity.qvel, dev),
             actuators=_columns(entity.actuators, dev),
@@ -351,7 +349,10 @@ class AssistTask:
     def step(self, actions: dict[str, torch.Tensor]) -> StepResult:
         ctrl = torch.zeros(self.num_envs, self.scene.model.nu, device=self.device)
         for name, role in self.roles.items():
-            ctrl[:, role.actuators] = role.ctrl_low + role.ctrl_span * (0.5 + 0.5 * actions[name]).clamp(0.0, 1.0)
+            ahead = None
+            if role.actions.mode == "reference":
+                ahead = role.ref.at(self.start + self.t + 1, self.clip, ("qpos",)).qpos
+            ctrl[:, role.actuators] = role.actions.controls(actions[name], ahead)
         unstable = self.sim.step(ctrl)
         self.t = self.t + 1
         self._replay()

@@ -10,6 +10,7 @@ from typing import ClassVar
 from biomimic.bodies.scene import Floor, RoughTerrain
 from biomimic.errors import ConfigError
 from biomimic.sim.factory import Backend, SolverConfig, check_device
+from biomimic.tasks.actions import check_action_mode
 
 
 @dataclass
@@ -91,6 +92,11 @@ class ImitationConfig:
     future_steps: tuple[int, ...] = (1, 4, 10)
     """Reference frames ahead (in control steps) given to the policy."""
     max_episode_steps: int = 1000
+    action_mode: str = "absolute"
+    """How actions become controls (`tasks/actions.py`): 'absolute' (excitations, or PD targets
+    across each joint's range) or 'reference' (PD bodies: the reference's joint angles plus a
+    correction of up to `action_scale` of each joint's half range)."""
+    action_scale: float = 0.5
     site_deviation_threshold: float = 0.3
     """Terminate when the mean site deviation relative to the pelvis exceeds this (m). The public
     full-body config uses 1.0 for training; leg-only bodies span less, so the default is tighter."""
@@ -149,3 +155,4 @@ def check_imitation_config(cfg: ImitationConfig) -> None:
     if cfg.start_segments < 1:
         raise ConfigError(f"start_segments must be at least 1, got {cfg.start_segments}")
     terrain_floor(cfg.terrain, cfg.terrain_height, cfg.terrain_seed, cfg.terrain_slope)
+    check_action_mode(cfg.action_mode, cfg.action_scale)

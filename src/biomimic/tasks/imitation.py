@@ -9,8 +9,8 @@ Environments that end are reset inside `step` (reference state initialization at
 phase), through masks: the step's tensors keep their shapes and nothing is read back to the
 host. `result.final_obs` holds the observations before those resets, for bootstrapping the
 value of truncated episodes.
-Actions map onto a control range: `ctrl = low + (high - low) clip(0.5 + 0.5 a, 0, 1)`, muscle
-excitations in [0, 1], joint-angle targets within the joint's range for a PD actuator.
+Actions become controls by the config's `action_mode` (`tasks/actions.py`): across each
+actuator's range, or (PD bodies) as corrections to the reference's joint angles.
 """
 
 from __future__ import annotations
@@ -21,12 +21,12 @@ import numpy as np
 import torch
 
 from biomimic.bodies import Body
-from biomimic.bodies.registry import action_ranges
 from biomimic.bodies.scene import RoughTerrain, terrain_heights
 from biomimic.errors import ConfigError
-from biomimic.motion.library import load_motions
+from biomimic.motion.motion import Motion
 from biomimic.sim import Simulator
 from biomimic.sim.base import EntityState, GroundVariants
+from biomimic.tasks.actions import action_map
 from biomimic.tasks.config import ImitationConfig, terrain_floor
 from biomimic.tasks.interface import Episodes, LazyObs, StepResult
 from biomimic.tasks.observations import ObsLayout, concat
@@ -38,10 +38,11 @@ from biomimic.tasks.terms import STEP_FIELDS, BodyIndex, Frame, StepContext, roo
 
 class ImitationTask:
     """`body`: the scene's one body, compiled on the config's ground; `sim`: the simulator over
-    it, from the backend factory (`tasks.registry.make_task` builds both: a task never
-    constructs its simulator)."""
+    it, from the backend factory; `motions`: the config's clips as that scene places them (a seated
+    clip on its own patch, `motion.seat.lay_out`). `tasks.registry.make_task` builds all three: a
+    task never constructs its simulator."""
 
-    def __init__(self, cfg: ImitationConfig, body: Body, sim: Simulator):
+    def __init__(self, cfg: ImitationConfig, body: Body, sim: Simulator, motions: list[Motion]):
         self.cfg = cfg  # checked by the registry (`check_imitation_config`) before it built body and sim
         self.body = body
         self.sim = sim
@@ -51,7 +52,6 @@ class ImitationTask:
         self.dt = self.sim.control_dt
         self.free_root = self.body.free_root
         self.forward_axis = torch.as_tensor(self.body.info.forward_axis, dtype=torch.float32, device=self.device)
-        motions = load_motions(cfg.motion, cfg.body, cfg.split)
         self.clip_names = [m.metadata.get("name") or f"clip{i}" for i, m in enumerate(motions)]
         self.ref = ReferenceTrajectory(
             motions,
@@ -86,9 +86,7 @@ class ImitationTask:
         self.future = torch.as_tensor(cfg.future_steps, device=self.device)
         self.lookahead = int(self.future.max())
         self.act_dim = self.entity.num_actuators
-        ctrl_range = torch.as_tensor(action_ranges(body.model, self.entity.actuators), dtype=torch.float32)
-        self.ctrl_low = ctrl_range[:, 0].to(self.device)
-        self.ctrl_span = (ctrl_range[:, 1] - ctrl_range[:, 0]).to(self.device)
+        self.actions = action_map(body.model, self.entity.actuators, slice(None), cfg, cfg.body, self.device)
         self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed)
         self.segments = cfg.start_segments
         self.sampler = ClipSampler(
@@ -148,14 +146,20 @@ class ImitationTask:
         return clip * self.segments + within
 
     # --- resets ---------------------------------------------------------------------------
-    def _reset_where(self, mask: torch.Tensor, starts: torch.Tensor | None = None, full: bool = False) -> None:
+    def _reset_where(
+        self,
+        mask: torch.Tensor,
+        starts: torch.Tensor | None = None,
+        full: bool = False,
+        clips: torch.Tensor | None = None,
+    ) -> None:
         """Start a new episode in the environments of `mask` (N,) at sampled reference states,
-        or at frames `starts` of the first clip; the other environments are left as they are.
-        `full`: every environment starts (ground variant i % K for environment i)."""
+        or at frames `starts` of `clips` (the first clip by default); the other environments are
+        left as they are. `full`: every environment starts (ground variant i % K for environment i)."""
         if starts is None:
             clip, start = self._sample_starts()
         else:
-            clip, start = torch.zeros_like(starts), starts
+            clip, start = (torch.zeros_like(starts) if clips is None else clips), starts
         clip = torch.where(mask, clip, self.clip)
         start = torch.where(mask, start, self.start)
         # The start frame, and the one before it for the first step's site velocity: one lookup.
@@ -180,17 +184,29 @@ class ImitationTask:
         if self.free_root:
             self.prev_root_vel = torch.where(rows, frame.root_lin_vel, self.prev_root_vel)
 
-    def reset(self, starts: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def reset(self, starts: torch.Tensor | None = None, clips: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Start every environment afresh: at sampled reference states, or with `starts` (one
-        frame of the first clip per environment) at those, e.g. to test every phase of a walk."""
+        frame per environment, of the first clip or of `clips`) at those, e.g. to test every
+        phase of a walk or every clip from its first frame."""
+        if clips is not None:
+            clips = torch.as_tensor(clips, dtype=torch.long, device=self.device)
+            known = clips.shape == (self.num_envs,) and 0 <= clips.min() and clips.max() < len(self.clip_names)
+            if starts is None or not known:
+                raise ConfigError(f"clips must be {self.num_envs} indices in [0, {len(self.clip_names)}) beside starts")
         if starts is not None:
             starts = torch.as_tensor(starts, dtype=torch.long, device=self.device)
-            length = int(self.ref.lengths[0])
-            if starts.shape != (self.num_envs,) or starts.min() < 0 or starts.max() >= length:
-                raise ConfigError(f"starts must be {self.num_envs} frames in [0, {length}), got {starts.tolist()}")
+            length = self.ref.lengths[0 if clips is None else clips].expand(self.num_envs)
+            if starts.shape != (self.num_envs,) or starts.min() < 0 or (starts >= length).any():
+                raise ConfigError(f"starts must be {self.num_envs} frames within their clips, got {starts.tolist()}")
         everyone = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
-        self._reset_where(everyone, starts, full=True)
+        self._reset_where(everyone, starts, full=True, clips=clips)
         return {self.agent: self._observe(self._context())}
+
+    def steps_left_in_clip(self) -> torch.Tensor:
+        """(N,) control steps each episode has before its clip's end truncates it (a cyclic clip:
+        as many as an episode may last)."""
+        left = self.ref.lengths[self.clip] - 1 - self.lookahead - self.start - self.t
+        return torch.where(self.ref.cyclic_clips[self.clip], self.cfg.max_episode_steps - self.t, left)
 
     def reference_qpos(self) -> torch.Tensor:
         """(N, nq) the reference pose each environment tracks now (its clip, its frame)."""
@@ -254,7 +270,10 @@ class ImitationTask:
 
     # --- step -----------------------------------------------------------------------------
     def step(self, actions: dict[str, torch.Tensor]) -> StepResult:
-        ctrl = self.ctrl_low + self.ctrl_span * (0.5 + 0.5 * actions[self.agent]).clamp(0.0, 1.0)
+        ahead = None
+        if self.actions.mode == "reference":
+            ahead = self.ref.at(self.start + self.t + 1, self.clip, ("qpos",)).qpos
+        ctrl = self.actions.controls(actions[self.agent], ahead)
         unstable = self.sim.step(ctrl)
         self.t = self.t + 1
         s = self.sim.state().entity(self.entity)
@@ -264,9 +283,7 @@ class ImitationTask:
         reward, terms = self.recipe.reward(ctx)
         terminated = self.recipe.terminated(ctx) | unstable
         reward = torch.where(unstable | ~torch.isfinite(reward), torch.zeros_like(reward), reward)
-        clip_ends = ~self.ref.cyclic_clips[self.clip] & (
-            self.start + self.t + self.lookahead >= self.ref.lengths[self.clip] - 1
-        )
+        clip_ends = ~self.ref.cyclic_clips[self.clip] & (self.steps_left_in_clip() <= 0)
         truncated = ~terminated & ((self.t >= self.cfg.max_episode_steps) | clip_ends)
         self.episode_return = self.episode_return + reward
         done = terminated | truncated
@@ -275,8 +292,9 @@ class ImitationTask:
             "joint_velocity_error_deg_s": torch.rad2deg(ctx.errors["qvel"].sqrt()),
             "site_error_cm": 100 * ctx.site_deviation,
             "root_error_cm": 100 * ctx.root_deviation,
-            "muscle_activation": s.act.mean(dim=1) if s.act.shape[1] else ctrl.mean(dim=1),
         }
+        if s.act.shape[1]:  # a PD body has targets, not activations, to average
+            metrics["muscle_activation"] = s.act.mean(dim=1)
         episodes = Episodes(done, self.episode_return, self.t, truncated)  # never written in place
         if self.sampler.choices > 1:  # one clip in one segment: nothing to choose between
             self.sampler.update(self._start_segment(self.clip, self.start), terminated, done)

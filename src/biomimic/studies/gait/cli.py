@@ -36,7 +36,8 @@ class TrainGait:
     effort_weight: float | None = None
     """Override the preset's effort cost (`GaitOptions.effort_weight`; tracking recipe)."""
     angle_weight: float | None = None
-    """Override the preset's gait-angle term weight (`GaitOptions.angle_weight`; tracking recipe)."""
+    """Override the preset's gait-angle term weight (`GaitOptions.angle_weight`; tracking recipe). The
+    goal term (0.2) and this share the reward with tracking: their sum must be <= 1."""
     bounce_weight: float | None = None
     """Weight of the vertical pelvis-acceleration cost (`GaitOptions.bounce_weight`; tracking
     recipe; the presets have none)."""
