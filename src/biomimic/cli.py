@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 import tyro
 
 from biomimic.benchmark import BenchConfig
-from biomimic.errors import BioMimicError
+from biomimic.errors import BioMimicError, ConfigError
 from biomimic.learn.stop_signal import TrainingStopped
 from biomimic.learn.train import TrainConfig
 from biomimic.motion.ablation import AblationConfig
@@ -73,6 +73,14 @@ class Eval:
     whole_clips: bool = False
     """Environment i plays clip i mod K from its first frame (PHC's protocol) instead of from a
     random phase; either way an episode succeeds when it tracks episode_steps or to its clip's end."""
+    motion: str | None = None
+    """Evaluate on other clips than the run trained on (held-out ones): a motion file, a library
+    folder or bundled library, several joined by commas; e.g. a clip of `cmu` left out of its split."""
+    split: str | None = None
+    """The split of --motion's libraries (train, test, all); default: the run's."""
+    start_noise: float = 0.0
+    """A random offset (rad, std) on every hinge at each episode's start, so that with
+    --whole-clips a clip's episodes differ (a pair run always uses 0.02)."""
     pair_conditions: bool = True
     """A pair run: also evaluate under unseen recipient dynamics and the baselines."""
     sample_actions: bool = False
@@ -89,6 +97,11 @@ class Eval:
         if isinstance(load_run_config(run).task, AssistConfig):  # a pair: one episode per environment, whole clip
             from biomimic.analysis.assist_eval import evaluate_pair, table
 
+            if self.motion is not None or self.split is not None or self.start_noise:
+                raise ConfigError(
+                    f"{run} is a pair run: it evaluates on its own pair clips with its own start noise "
+                    "(no --motion, --split, --start-noise)"
+                )
             c = self.pair_conditions
             result = evaluate_pair(
                 run,
@@ -102,7 +115,15 @@ class Eval:
             print(table(result))
         else:
             result = evaluate(
-                run, self.num_envs, self.episode_steps, self.seed, self.checkpoint, whole_clips=self.whole_clips
+                run,
+                self.num_envs,
+                self.episode_steps,
+                self.seed,
+                self.checkpoint,
+                whole_clips=self.whole_clips,
+                motion=self.motion,
+                split=self.split,
+                start_noise=self.start_noise,
             )
             print(json.dumps(result, indent=2))
         path = write_eval(result, out)
@@ -214,11 +235,13 @@ class ExportPolicy:
     """A run folder or a shipped policy's name."""
     out: tyro.conf.Positional[Path]
     note: str = ""
+    checkpoint: str = "latest.pt"
+    """The checkpoint to ship (a file of the run's checkpoints/, e.g. one chosen by evaluation)."""
 
     def execute(self) -> None:
         from biomimic.runs import export_policy, resolve_run
 
-        print(f"written: {export_policy(resolve_run(self.run), self.out, self.note)}")
+        print(f"written: {export_policy(resolve_run(self.run), self.out, self.note, self.checkpoint)}")
 
 
 @dataclass
@@ -516,10 +539,18 @@ class MakeHelpUp:
     variants: int = 0
     """Write this many variants instead (the supporter 0.55-0.65 m away, phases 0.85-1.2 x as long)."""
     seed: int = 0
+    roles_alone: str = ""
+    """Write each role alone on this body instead (e.g. humanoid), as a motion library at OUT: the
+    recipient rising from its box by itself, the supporter without a partner (a prior's clips;
+    bundled for the humanoid as --task.motion help_up_roles); with --variants, the variants' roles."""
 
     def execute(self) -> None:
-        from biomimic.motion.help_up import help_up_pair, help_up_variants
+        from biomimic.motion.help_up import help_up_pair, help_up_variants, write_roles_library
 
+        if self.roles_alone:
+            write_roles_library(self.out, self.roles_alone, self.variants, self.seed)
+            print(f"written: the help-up's two roles alone on {self.roles_alone} under {self.out}")
+            return
         if self.variants:
             for pair in help_up_variants(self.variants, self.seed):
                 pair.save(self.out / f"{pair.metadata['name']}.npz")

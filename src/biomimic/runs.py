@@ -354,9 +354,70 @@ def run_and_output(name_or_run: str | os.PathLike, given: Path | None, name: str
     return run, out
 
 
-def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
-    """Copy a run's config and latest policy (actor, critic, normalizer; no optimizer) to `out`."""
+def _stages(run_dir: Path, upto: int | None = None) -> list[tuple[Path | None, dict]]:
+    """(folder, {run, steps}) of each run a policy was trained through, its first start first,
+    following `init_from`: a start's steps are those it had when the fine-tune began (recorded in
+    the fine-tune's checkpoints; its newest otherwise). A shipped start stands for its own
+    exported lineage; a start this machine no longer holds has folder and steps None."""
+    config = json.loads((Path(run_dir) / CONFIG).read_text())
     state = load_checkpoint(run_dir)
+    own = (Path(run_dir), {"run": Path(run_dir).name, "steps": state["global_step"] if upto is None else upto})
+    start = config.get("init_from")
+    if not start:
+        return [own]
+    fork = state.get("init_from_step")
+    try:
+        start_dir = resolve_run(start)
+    except CheckpointError:
+        return [(None, {"run": Path(start).name, "steps": fork}), own]
+    info = start_dir / "policy.json"
+    exported = json.loads(info.read_text()).get("lineage") if info.is_file() else None
+    if exported:
+        return [*((None, dict(stage)) for stage in exported), own]
+    return [*_stages(start_dir, fork), own]
+
+
+def lineage(run_dir: Path, upto: int | None = None) -> list[dict]:
+    """The runs a policy was trained through, its first start first: each one's name and steps
+    (None for a start this machine no longer holds). A fine-tune counts its steps from 0, so a
+    shipped policy's training is their sum. `upto`: the run's own steps, where not its newest."""
+    return [stage for _, stage in _stages(run_dir, upto)]
+
+
+def lineage_metrics(run_dir: Path, upto: int | None = None, own_only: bool = False) -> str | None:
+    """metrics.csv of every stage of `_stages` in one file, each stage's steps (and iterations)
+    after the ones before it and cut where the next began (the run's own at `upto`), so a
+    fine-tune's learning curves show its whole training; in the last stage's columns (nan where
+    an earlier stage had none). None where a stage's folder or metrics are not on this machine.
+    `own_only`: the run's own rows alone."""
+    tables = []
+    stages = _stages(run_dir, upto)
+    for folder, stage in stages[-1:] if own_only else stages:
+        path = None if folder is None else metrics_path(folder)
+        if path is None or not path.is_file():
+            return None
+        with path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            rows = [r for r in reader if None not in r.values() and int(r["step"]) <= stage["steps"]]
+            tables.append((reader.fieldnames or [], rows, stage["steps"]))
+    header = tables[-1][0]
+    if "step" not in header or "iteration" not in header:
+        return None
+    lines, steps, iterations = [",".join(header)], 0, 0
+    for _, rows, stage_steps in tables:
+        for r in rows:
+            moved = r | {"step": str(int(r["step"]) + steps), "iteration": str(int(r["iteration"]) + iterations)}
+            lines.append(",".join(moved.get(k, "nan") for k in header))
+        steps += stage_steps
+        iterations += int(rows[-1]["iteration"]) if rows else 0
+    return "\n".join(lines) + "\n"
+
+
+def export_policy(run_dir: Path, out: Path, note: str = "", checkpoint: str = LATEST) -> Path:
+    """Copy a run's config and a policy (actor, critic, normalizer; no optimizer; the latest or
+    the `checkpoint` named) to `out`, with its `lineage` in policy.json."""
+    state = load_checkpoint(run_dir, checkpoint)
+    trained_through = lineage(run_dir, state["global_step"])
     out.mkdir(parents=True, exist_ok=True)
     config = json.loads((Path(run_dir) / CONFIG).read_text())
     config["runs_dir"] = "runs"  # not the exporting machine's folder
@@ -364,7 +425,8 @@ def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
         config["init_from"] = Path(config["init_from"]).name  # the run's name, not where it lay
     write_atomic(out / CONFIG, json.dumps(config, indent=2))
     policy = ("agent", "normalizer", "learning_rate")  # no optimizer moments
-    slim = {k: state[k] for k in ("global_step", "iteration", "rng", "obs_dim", "act_dim", "obs_layout") if k in state}
+    kept = ("global_step", "iteration", "rng", "obs_dim", "act_dim", "obs_layout", "init_from_step")
+    slim = {k: state[k] for k in kept if k in state}
     if "groups" in state:
         slim["groups"] = {
             agent: {**group, "ppo": {k: group["ppo"][k] for k in policy}} for agent, group in state["groups"].items()
@@ -374,7 +436,16 @@ def export_policy(run_dir: Path, out: Path, note: str = "") -> Path:
     with atomic_open(out / "checkpoints" / LATEST, "wb") as f:
         torch.save(slim, f)
     info = {"exported_from": Path(run_dir).name, "global_step": state["global_step"], "note": note}
+    if checkpoint != LATEST:
+        info["checkpoint"] = checkpoint
+    info["lineage"] = trained_through
+    if all(r["steps"] is not None for r in trained_through):
+        info["steps_with_starts"] = sum(r["steps"] for r in trained_through)
+    metrics = lineage_metrics(run_dir, state["global_step"])
+    info["metrics"] = "every stage" if metrics is not None and len(trained_through) > 1 else "this run's"
+    if metrics is None:  # a start is not on this machine
+        metrics = lineage_metrics(run_dir, state["global_step"], own_only=True)
     write_atomic(out / "policy.json", json.dumps(info, indent=2))
-    if metrics_path(run_dir).is_file():
-        shutil.copy(metrics_path(run_dir), out / METRICS)
+    if metrics is not None:
+        write_atomic(out / METRICS, metrics)
     return out

@@ -40,6 +40,7 @@ def test_eval_metrics(run):
     ):
         assert result[key] >= 0.0
     assert 0.0 < result["mean_muscle_activation"] < 1.0
+    assert result["mpjpe_mm"] == pytest.approx(10 * result["relative_site_error_cm"])
 
 
 def test_eval_cli_writes_json(run, capsys):
@@ -119,5 +120,14 @@ def test_a_whole_clip_tracked_to_its_end_is_a_success(tmp_path):
     result = evaluate(run, num_envs=2, episode_steps=300, progress=False, whole_clips=True)
     assert result["starts"] == "whole clips" and result["episode_length_mean"] == 40 - 1 - 10  # the lookahead
     assert result["success_rate"] == 1.0 and "mean_muscle_activation" not in result  # PD targets are not activations
-    assert result["per_clip"] == {"still": {"episodes": 2, "success_rate": 1.0, "frame_coverage": 1.0}}
+    still = result["per_clip"].pop("still")
+    assert result["per_clip"] == {} and still.pop("mpjpe_mm") == pytest.approx(result["mpjpe_mm"])  # the one clip
+    assert still == {"episodes": 2, "success_rate": 1.0, "frame_coverage": 1.0}
     assert evaluate(run, num_envs=2, episode_steps=10, progress=False, whole_clips=True)["episode_length_mean"] == 10
+    held_out = Motion.from_poses(body, np.tile(body.model.qpos0, (60, 1)), 30.0, {"name": "held_out"})
+    path = str(held_out.save(tmp_path / "held_out.npz"))
+    other = evaluate(run, num_envs=2, episode_steps=300, progress=False, whole_clips=True, motion=path)
+    assert other["motion"] == path and list(other["per_clip"]) == ["held_out"]
+    assert other["episode_length_mean"] == 60 - 1 - 10
+    noisy = evaluate(run, num_envs=2, episode_steps=300, progress=False, whole_clips=True, start_noise=0.05)
+    assert noisy["start_noise_rad"] == 0.05 and noisy["mpjpe_mm"] != pytest.approx(result["mpjpe_mm"], rel=1e-3)

@@ -191,7 +191,8 @@ def test_standing_on_its_own_pd_for_a_second():
 
 def test_the_bundled_cmu_clips_load_on_the_humanoid():
     """CMU motion capture retargeted onto the default humanoid ships with its acknowledgement;
-    the clip the retargeter flagged (111_10, 5.2 cm site error) is in neither split."""
+    the clip the retargeter flagged (111_10, 5.2 cm site error against a 5 cm threshold) is held
+    out as the test split, the prior's unseen clip (the other get-up is in train)."""
     from biomimic.motion.library import load_motion, load_motions
 
     clips = load_motions("cmu", "humanoid", "train")
@@ -199,3 +200,16 @@ def test_the_bundled_cmu_clips_load_on_the_humanoid():
     assert all(m.body == "humanoid" and "mocap.cs.cmu.edu" in m.metadata["acknowledgement"] for m in clips)
     assert all(m.fps == 30.0 and not m.metadata["quality"]["flagged"] for m in clips)
     assert load_motion("walk", "humanoid").metadata["name"] == "02_02"
+    assert [m.metadata["name"] for m in load_motions("cmu", "humanoid", "test")] == ["111_10"]
+
+
+def test_libraries_joined_by_commas_are_one_training_set():
+    """The prior trains on `cmu,help_up_roles`: every clip of each, in order; a part that is no
+    motion is named, as it would be alone."""
+    from biomimic.errors import MotionFormatError
+    from biomimic.motion.library import load_motions
+
+    names = [m.metadata["name"] for m in load_motions("cmu, help_up_roles", "humanoid")]
+    assert names == ["02_02", "111_11", "111_18", "help_up_recipient_alone", "help_up_supporter_alone"]
+    with pytest.raises(MotionFormatError, match="no_such_clips"):
+        load_motions("cmu,no_such_clips", "humanoid")

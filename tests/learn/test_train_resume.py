@@ -31,6 +31,7 @@ def test_resume_continues_with_everything_restored(tmp_path, tiny_config, metric
     resume(run, total_steps=512)
     after = load_checkpoint(run)
     assert after["global_step"] == 512 and after["iteration"] == 8
+    assert load_run_config(run).ppo.total_steps == 512  # the config says what it trained to
     assert metric_steps(run) == [64 * k for k in range(1, 9)]  # no duplicated or missing rows
     before, after = before["groups"]["legs22"]["ppo"], after["groups"]["legs22"]["ppo"]
     assert any(not torch.equal(before["agent"][k], after["agent"][k]) for k in before["agent"])

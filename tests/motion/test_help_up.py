@@ -1,12 +1,15 @@
 """The generated help-up pair is physically plausible: planted feet, hands together through the
 lift, the seat carrying the recipient until lift-off, no interpenetration, standing at the end."""
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
 
 from biomimic.bodies.scene import build_scene
 from biomimic.motion.help_up import HAND_GAP, PHASES, RECIPIENT, SUPPORTER, Seat, help_up_pair
+from biomimic.motion.motion import Motion
 
 
 @pytest.fixture(
@@ -114,3 +117,38 @@ def test_held_hands_touch_the_partners_hand(pair):
                 for b in ("hand", "wrist")
             )
             assert near < 0.03, (f, mine, near)
+
+
+def test_each_role_alone_on_one_body_is_bundled_as_the_code_makes_it(tmp_path):
+    """The prior's clips of the two roles: both on the default humanoid, the recipient with its
+    seat under its thighs at the first frame and the supporter with none; the bundled library is
+    what `write_roles_library` writes today (regenerate it with `make-help-up --roles-alone`)."""
+    from biomimic.motion.help_up import write_roles_library
+    from biomimic.motion.library import load_motions
+
+    made = {Path(p).stem: Motion.load(p) for p in write_roles_library(tmp_path, "humanoid")}
+    assert sorted(made) == ["help_up_recipient_alone", "help_up_supporter_alone"]
+    rec, sup = made["help_up_recipient_alone"], made["help_up_supporter_alone"]
+    assert rec.body == sup.body == "humanoid" and rec.num_frames == sup.num_frames
+    assert Seat.of(sup) is None
+    seat = Seat.of(rec)
+    assert seat.x_min < rec.qpos[0, 0] < seat.x_max and 0.0 < rec.qpos[0, 2] - seat.height < 0.12
+    bundled = {m.metadata["name"]: m for m in load_motions("help_up_roles", "humanoid")}
+    assert sorted(bundled) == sorted(made)
+    for name, motion in made.items():
+        np.testing.assert_allclose(bundled[name].qpos, motion.qpos, atol=1e-6, err_msg=name)
+        assert bundled[name].metadata.get("seat") == motion.metadata.get("seat")
+
+
+def test_held_out_role_clips_come_from_the_variants(tmp_path):
+    """`make-help-up --roles-alone humanoid --variants N`: the roles of clips the prior never saw,
+    timed as their variants are."""
+    from biomimic.cli import main
+    from biomimic.motion.help_up import variant_settings
+
+    assert main(["make-help-up", str(tmp_path), "--roles-alone", "humanoid", "--variants", "1", "--seed", "7"]) == 0
+    ((stance, tempo, name),) = variant_settings(1, 7)
+    files = (tmp_path / "train.txt").read_text().split()
+    assert files == [f"{name}_recipient_alone.npz", f"{name}_supporter_alone.npz"]
+    clip = Motion.load(tmp_path / files[0])
+    assert clip.num_frames == round(30 * tempo * sum(PHASES.values())) and clip.metadata["stance_m"] == stance

@@ -90,6 +90,10 @@ def test_evaluate_pair_plays_the_whole_clip(prior, tmp_path):
     assert noisy["actions"] == "sampled"  # the training noise (std 0.37 rad here) changes what happens
     assert noisy["conditions"]["trained dynamics"]["mpjpe_mm"] != pytest.approx(row["mpjpe_mm"], rel=1e-3)
 
+    from biomimic.cli import main
+
+    assert main(["eval", str(run), "--motion", "cmu"]) == 2  # its own pair clips only: refused by name
+
 
 def test_demo_assist_plays_the_shipped_pair_policy(tmp_path, capsys):
     from biomimic.cli import main

@@ -95,7 +95,7 @@ def test_demo_writes_a_video_and_a_report(tmp_path, capsys):
 
 def test_export_policy_writes_a_small_run_folder(tmp_path):
     from biomimic.learn.train import TrainConfig, load_run_config, train
-    from biomimic.runs import export_policy, load_checkpoint
+    from biomimic.runs import export_policy, load_checkpoint, resolve_run
     from biomimic.tasks.config import ImitationConfig
 
     cfg = TrainConfig(task=ImitationConfig(num_envs=4, nthread=1), runs_dir=str(tmp_path), run_name="r", progress=False)
@@ -109,4 +109,53 @@ def test_export_policy_writes_a_small_run_folder(tmp_path):
     assert "optimizer" not in state["groups"]["legs22"]["ppo"] and state["global_step"] == 64
     assert load_run_config(out).runs_dir == "runs"
     assert load_run_config(out).init_from == "base-run"  # no path of the exporting machine
-    assert json.loads((out / "policy.json").read_text())["exported_from"] == "r"
+    info = json.loads((out / "policy.json").read_text())
+    assert info["exported_from"] == "r"
+    assert info["lineage"] == [{"run": "base-run", "steps": None}, {"run": "r", "steps": 64}]  # its start is gone
+    assert "steps_with_starts" not in info
+    config["init_from"] = "legs22-walk"  # a fine-tune of a shipped policy sums both trainings
+    (run / "config.json").write_text(json.dumps(config))
+    shipped = json.loads((resolve_run("legs22-walk") / "policy.json").read_text())["global_step"]
+    info = json.loads((export_policy(run, tmp_path / "again") / "policy.json").read_text())
+    assert info["lineage"] == [{"run": "legs22-walk", "steps": shipped}, {"run": "r", "steps": 64}]
+    assert info["steps_with_starts"] == shipped + 64
+
+
+def test_export_of_a_fine_tune_keeps_every_stage(tmp_path):
+    """A fine-tune's export names each stage with the steps it had when the next began (even
+    where the start trained on afterwards) and carries every stage's learning curves in one
+    metrics.csv, later stages' steps after the earlier ones."""
+    import csv
+    import dataclasses
+
+    from biomimic.learn.train import TrainConfig, resume, train
+    from biomimic.runs import export_policy
+    from biomimic.tasks.config import ImitationConfig
+
+    base = TrainConfig(
+        task=ImitationConfig(num_envs=4, nthread=1), runs_dir=str(tmp_path), run_name="a", progress=False
+    )
+    base.ppo.total_steps, base.ppo.rollout_steps = 128, 16
+    first = train(base)
+    tune = dataclasses.replace(base, run_name="b", init_from=str(first))
+    tune.ppo = dataclasses.replace(base.ppo, total_steps=64)
+    second = train(tune)
+    resume(first, total_steps=192)  # the start goes on after the fine-tune began
+    with (first / "metrics.csv").open() as f:  # as if written by a version without the sps column
+        old = [{k: v for k, v in r.items() if k != "sps"} for r in csv.DictReader(f)]
+    with (first / "metrics.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(old[0]))
+        writer.writeheader()
+        writer.writerows(old)
+    info = json.loads((export_policy(second, tmp_path / "shipped") / "policy.json").read_text())
+    assert info["lineage"] == [{"run": "a", "steps": 128}, {"run": "b", "steps": 64}]
+    assert info["steps_with_starts"] == 192 and info["metrics"] == "every stage"
+    with (tmp_path / "shipped" / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["step"]) for r in rows] == [64, 128, 192] and [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    assert [r["sps"] for r in rows[:2]] == ["nan", "nan"] and float(rows[2]["sps"]) > 0  # the last stage's columns
+    chosen = export_policy(first, tmp_path / "chosen", checkpoint="step_0000000128.pt")  # one evaluation picked
+    info = json.loads((chosen / "policy.json").read_text())
+    assert info["global_step"] == 128 and info["checkpoint"] == "step_0000000128.pt"
+    assert info["lineage"] == [{"run": "a", "steps": 128}] and info["metrics"] == "this run's"
+    assert [line.split(",")[0] for line in (chosen / "metrics.csv").read_text().split()[1:]] == ["64", "128"]

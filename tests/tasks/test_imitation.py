@@ -197,6 +197,21 @@ def test_reset_at_given_start_frames(task):
         task.reset(torch.full((6,), int(task.ref.lengths[0])))
 
 
+def test_start_noise_makes_episodes_from_one_frame_differ():
+    """`start_noise`: every independent hinge off its reference by about that std at the start,
+    the root and coupled joints left as they are, a different draw per environment."""
+    task = make_task(ImitationConfig(body="humanoid", num_envs=4, nthread=1, start_noise=0.05))
+    task.reset(starts=torch.zeros(4, dtype=torch.long))
+    offset = task.sim.state().qpos - task.ref.at(task.start, task.clip, ("qpos",)).qpos
+    hinges = task.index.joint_q
+    assert 0.03 < offset[:, hinges].std() < 0.07 and (offset[0, hinges] != offset[1, hinges]).all()
+    others = torch.ones(offset.shape[1], dtype=torch.bool)
+    others[hinges] = False
+    assert offset[:, others].abs().max() < 1e-6
+    with pytest.raises(ConfigError, match="start_noise"):
+        make_task(ImitationConfig(num_envs=2, start_noise=-0.1))
+
+
 def test_episodes_start_at_the_clip_and_frame_asked_for():
     task = make_task(ImitationConfig(body="humanoid", motion="cmu", num_envs=3, nthread=1))
     lengths = [int(n) for n in task.ref.lengths]

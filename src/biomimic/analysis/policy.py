@@ -21,9 +21,11 @@ def load_policy(
 ) -> tuple[TrainConfig, ImitationTask, dict[str, PPO]]:
     """A run's task and each agent's policy (in evaluation mode). `task_overrides`:
     ImitationConfig fields to evaluate under other conditions than trained (e.g. another
-    terrain, no tracking terminations)."""
+    terrain, no tracking terminations). Episodes start on the reference state (no training start
+    noise) unless `start_noise` is among them."""
     cfg = load_run_config(run_dir)
-    overrides = {"num_envs": num_envs, "max_episode_steps": episode_steps, "seed": seed, **task_overrides}
+    overrides = {"num_envs": num_envs, "max_episode_steps": episode_steps, "seed": seed, "start_noise": 0.0}
+    overrides |= task_overrides
     cfg.task = dataclasses.replace(cfg.task, **overrides)
     state = load_checkpoint(run_dir, checkpoint)
     task = make_task(cfg.task)

@@ -89,6 +89,7 @@ class Trainer:
         self.run_dir = run_dir
         self.global_step = 0
         self.iteration = 0
+        self.init_from_step: int | None = None
         state = resume_from
         if state is not None:
             self.global_step = state["global_step"]
@@ -110,6 +111,7 @@ class Trainer:
             for agent, saved in saved_groups(state, self.task.agents).items():
                 self.groups[agent].ppo.load_state_dict(saved["ppo"])
             self.global_step, self.iteration = state["global_step"], state["iteration"]
+            self.init_from_step = state.get("init_from_step")
             runs.restore_rng_state(state["rng"])
             if self.world.size > 1:  # rank 0's saved stream: each rank draws its own noise from here on
                 torch.manual_seed(cfg.task.seed * 1_000_003 + self.global_step)
@@ -141,6 +143,7 @@ class Trainer:
         where this task observes terms the run's policy did not (e.g. the gait phase)."""
         run = runs.resolve_run(run)
         start = runs.load_checkpoint(run)
+        self.init_from_step = int(start["global_step"])  # where the start was (export's lineage)
         check_same_actions(run, self.cfg.task)
         out = {}
         for agent, saved in saved_groups(start, self.task.agents, share_one=True).items():
@@ -188,6 +191,7 @@ class Trainer:
             "global_step": self.global_step,
             "iteration": self.iteration,
             "rng": runs.rng_state(),
+            **({"init_from_step": self.init_from_step} if self.init_from_step is not None else {}),
         }
 
     def checkpoint(self) -> Path | None:
@@ -419,6 +423,8 @@ def resume(run_dir: Path, total_steps: int | None = None) -> Path:
         crash_point("locked")
         state = runs.newest_checkpoint(run_dir)
         step = state["global_step"] if state is not None else 0
+        if total_steps is not None and world.main:  # config.json says what the run now trains to
+            runs.write_config(run_dir, cfg)
         if world.main:
             where = f"step {step:,}" if state is not None else "step 0 (no complete checkpoint yet)"
             _say(f"resuming {run_dir} from {where}; building the {cfg.task.body} task ...")

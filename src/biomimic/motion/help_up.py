@@ -12,13 +12,16 @@ thighs rest on the box top until lift-off. Phases (s): reach 1.0, lean 0.8, rise
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from biomimic.bodies import load_body
 from biomimic.motion.kinematics import site_poses
+from biomimic.motion.library import write_library
 from biomimic.motion.motion import Motion
 from biomimic.motion.pair import PairMotion
 from biomimic.motion.seat import Seat
@@ -125,12 +128,18 @@ class _Person:
 
 
 def help_up_pair(
-    fps: float = 30.0, stance: float = 0.60, tempo: float = 1.0, name: str = "help_up"
+    fps: float = 30.0,
+    stance: float = 0.60,
+    tempo: float = 1.0,
+    name: str = "help_up",
+    recipient: str = RECIPIENT,
+    supporter: str = SUPPORTER,
 ) -> tuple[PairMotion, Seat]:
     """The bundled help-up pair at `fps`, and its seat; `stance` (m): how far in front of the
     recipient's ankles the supporter stands; `tempo`: a factor on every phase's duration (the
-    variants `help_up_variants` makes, for training on several clips)."""
-    rec, sup = _Person(RECIPIENT), _Person(SUPPORTER)
+    variants `help_up_variants` makes, for training on several clips); `recipient`, `supporter`:
+    the two bodies (`help_up_roles` puts both roles on one)."""
+    rec, sup = _Person(recipient), _Person(supporter)
     phases = {k: v * tempo for k, v in PHASES.items()}
     times = np.arange(0.0, sum(phases.values()), 1.0 / fps)
     edges = np.cumsum([0.0, *phases.values()])
@@ -220,12 +229,48 @@ def help_up_pair(
     return PairMotion(motions, names, np.stack([held, held], axis=1), meta), seat
 
 
-def help_up_variants(count: int, seed: int = 0, fps: float = 30.0) -> list[PairMotion]:
-    """`count` help-up pairs with the supporter standing 0.55 to 0.65 m away and the phases 0.85
-    to 1.2 times as long (the same two people and seat, so they share one scene)."""
+def variant_settings(count: int, seed: int = 0) -> list[tuple[float, float, str]]:
+    """(stance, tempo, name) of `count` variants: the supporter 0.55 to 0.65 m away, the phases
+    0.85 to 1.2 times as long."""
     rng = np.random.default_rng(seed)
     out = []
     for k in range(count):
         stance, tempo = float(rng.uniform(0.55, 0.65)), float(rng.uniform(0.85, 1.2))
-        out.append(help_up_pair(fps, round(stance, 3), round(tempo, 3), f"help_up_{k:02d}")[0])
+        out.append((round(stance, 3), round(tempo, 3), f"help_up_{k:02d}"))
     return out
+
+
+def help_up_variants(count: int, seed: int = 0, fps: float = 30.0) -> list[PairMotion]:
+    """`count` help-up pairs of `variant_settings` (the same two people and seat, so they share
+    one scene)."""
+    return [help_up_pair(fps, stance, tempo, name)[0] for stance, tempo, name in variant_settings(count, seed)]
+
+
+def help_up_roles(
+    body: str = "humanoid", fps: float = 30.0, stance: float = 0.60, tempo: float = 1.0, name: str = "help_up"
+) -> list[Motion]:
+    """Each role of the help-up alone on `body`, for a single-person prior (a motion library is
+    one body, and the pair's two people are sized apart): the recipient rising from its box by
+    itself (the seat in its metadata), the supporter's motion without a partner."""
+    pair, seat = help_up_pair(fps, stance, tempo, name, recipient=body, supporter=body)
+    out = []
+    for role, motion in pair.motions.items():
+        meta = dict(motion.metadata, name=f"{name}_{role}_alone", stance_m=stance, tempo=tempo)
+        meta["generated_by"] = "biomimic.motion.help_up"
+        if role == "recipient":
+            meta["seat"] = seat.as_metadata()
+        out.append(dataclasses.replace(motion, metadata=meta))
+    return out
+
+
+def write_roles_library(folder: Path, body: str = "humanoid", variants: int = 0, seed: int = 0) -> list[Path]:
+    """`help_up_roles` as a motion library (every clip in the train split): of the bundled pair,
+    or of `variants` of `variant_settings` (clips a prior trained on the bundled one has not seen)."""
+    settings = variant_settings(variants, seed) if variants else [(0.60, 1.0, "help_up")]
+    rows = []
+    for motion in (m for stance, tempo, name in settings for m in help_up_roles(body, 30.0, stance, tempo, name)):
+        name = motion.metadata["name"]
+        motion.save(Path(folder) / f"{name}.npz")
+        rows.append({"clip": name, "file": f"{name}.npz", "frames": motion.num_frames, "flagged": False, "reasons": ""})
+    write_library(Path(folder), body, rows, test_fraction=0.0)
+    return [Path(folder) / r["file"] for r in rows]

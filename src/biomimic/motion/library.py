@@ -25,7 +25,11 @@ BUNDLED = {
 }
 # Bundled motion libraries, by name: CMU motion capture retargeted onto the default humanoid
 # (walk, get up from a chair twice, pick up), and its arms onto bimanual (NOTICE.md).
-BUNDLED_LIBRARIES = {("cmu", "humanoid"): "humanoid_cmu", ("cmu", "bimanual"): "bimanual_cmu"}
+BUNDLED_LIBRARIES = {
+    ("cmu", "humanoid"): "humanoid_cmu",
+    ("cmu", "bimanual"): "bimanual_cmu",
+    ("help_up_roles", "humanoid"): "humanoid_help_up_roles",  # made by `biomimic make-help-up --roles-alone`
+}
 MANIFEST = "library.json"
 SPLITS = ("train", "test", "all")
 
@@ -80,7 +84,10 @@ def library_files(folder: Path, split: str) -> list[Path]:
 
 def load_motions(source: str, body: str, split: str = "train") -> list[Motion]:
     """One motion (a file or 'walk') or every clip of a library folder's `split` ('cmu': the
-    bundled CMU clips of the humanoid, or their arms on bimanual)."""
+    bundled CMU clips of the humanoid, or their arms on bimanual; 'help_up_roles': the generated
+    help-up's two roles alone on the humanoid); several sources joined by commas."""
+    if "," in source:
+        return [m for part in source.split(",") if part.strip() for m in load_motions(part.strip(), body, split)]
     path = Path(source)
     if (source, body) in BUNDLED_LIBRARIES:
         path = Path(str(files("biomimic.motion.data") / BUNDLED_LIBRARIES[(source, body)]))

@@ -71,6 +71,12 @@ class ActionMap:
         target = ref_qpos[:, self.columns] + 0.5 * self.scale * self.span * actions.clamp(-1.0, 1.0)
         return torch.minimum(torch.maximum(target, self.low), self.low + self.span)
 
+    def controls_at(self, actions: torch.Tensor, ref, frame: torch.Tensor, clip: torch.Tensor) -> torch.Tensor:
+        """The controls of a step that reaches `frame` of `clip` in `ref` (a `Reference`), which
+        is read only where the mode adds to it."""
+        ahead = ref.at(frame, clip, ("qpos",)).qpos if self.mode == "reference" else None
+        return self.controls(actions, ahead)
+
 
 def action_map(model: mujoco.MjModel, actuators, qpos, cfg, body: str, device) -> ActionMap:
     """The map of one body of a scene: `actuators` and `qpos` its columns (index arrays or slices),

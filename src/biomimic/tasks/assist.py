@@ -348,11 +348,9 @@ class AssistTask:
     # --- step ----------------------------------------------------------------------------
     def step(self, actions: dict[str, torch.Tensor]) -> StepResult:
         ctrl = torch.zeros(self.num_envs, self.scene.model.nu, device=self.device)
+        reached = self.start + self.t + 1
         for name, role in self.roles.items():
-            ahead = None
-            if role.actions.mode == "reference":
-                ahead = role.ref.at(self.start + self.t + 1, self.clip, ("qpos",)).qpos
-            ctrl[:, role.actuators] = role.actions.controls(actions[name], ahead)
+            ctrl[:, role.actuators] = role.actions.controls_at(actions[name], role.ref, reached, self.clip)
         unstable = self.sim.step(ctrl)
         self.t = self.t + 1
         self._replay()

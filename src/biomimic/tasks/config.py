@@ -102,6 +102,9 @@ class ImitationConfig:
     full-body config uses 1.0 for training; leg-only bodies span less, so the default is tighter."""
     root_deviation_threshold: float = 0.4
     """Terminate when the root is further than this from the reference root (m)."""
+    start_noise: float = 0.0
+    """Std of a random offset (rad) on every independent hinge at an episode's start (evaluation
+    uses it to make a deterministic policy's episodes from one start differ)."""
     weights: RewardWeights = field(default_factory=RewardWeights)
     scales: RewardScales = field(default_factory=RewardScales)
     seed: int = 0
@@ -156,3 +159,5 @@ def check_imitation_config(cfg: ImitationConfig) -> None:
         raise ConfigError(f"start_segments must be at least 1, got {cfg.start_segments}")
     terrain_floor(cfg.terrain, cfg.terrain_height, cfg.terrain_seed, cfg.terrain_slope)
     check_action_mode(cfg.action_mode, cfg.action_scale)
+    if cfg.start_noise < 0:
+        raise ConfigError(f"start_noise must be >= 0 (0: off), got {cfg.start_noise}")

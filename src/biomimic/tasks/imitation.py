@@ -165,6 +165,10 @@ class ImitationTask:
         # The start frame, and the one before it for the first step's site velocity: one lookup.
         both = self.ref.at(torch.stack([start, start - 1], dim=1), clip.unsqueeze(1), ("qpos", "rel_site_pos", "qvel"))
         frame = dataclasses.replace(both, qpos=both.qpos[:, 0], qvel=both.qvel[:, 0])
+        if self.cfg.start_noise > 0:
+            hinges = self.index.joint_q
+            noise = torch.randn(self.num_envs, len(hinges), generator=self.generator, device=self.device)
+            frame.qpos[:, hinges] += self.cfg.start_noise * noise
         if self.num_variants > 1:
             if full:
                 variants = torch.arange(self.num_envs, device=self.device) % self.num_variants
@@ -270,10 +274,7 @@ class ImitationTask:
 
     # --- step -----------------------------------------------------------------------------
     def step(self, actions: dict[str, torch.Tensor]) -> StepResult:
-        ahead = None
-        if self.actions.mode == "reference":
-            ahead = self.ref.at(self.start + self.t + 1, self.clip, ("qpos",)).qpos
-        ctrl = self.actions.controls(actions[self.agent], ahead)
+        ctrl = self.actions.controls_at(actions[self.agent], self.ref, self.start + self.t + 1, self.clip)
         unstable = self.sim.step(ctrl)
         self.t = self.t + 1
         s = self.sim.state().entity(self.entity)

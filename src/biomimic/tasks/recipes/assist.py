@@ -93,9 +93,6 @@ class AssistConfig(ImitationConfig):
     state both agents tracked well (not a mocap frame); 0: off (evaluation turns it off)."""
     psi_buffer: int = 256
     """How many recent good simulated states physical state initialization keeps."""
-    start_noise: float = 0.0
-    """Std of a random offset (rad) on every hinge at an episode's start (evaluation uses it to
-    make its episodes differ)."""
     supporter_mode: str = "policy"
     """How the supporter moves: 'policy' (its actions), 'replay' (its reference, played
     kinematically: a baseline) or 'passive' (no joint torque: a baseline). Only a person in
@@ -113,7 +110,6 @@ class AssistConfig(ImitationConfig):
             "psi_share": not 0 <= self.psi_share <= 1,
             "psi_buffer": self.psi_buffer < 1,
             "reward_share": not 0 <= self.reward_share <= 1,
-            "start_noise": self.start_noise < 0,
         }
         for name, wrong in bad.items():
             if wrong:
