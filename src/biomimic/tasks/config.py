@@ -103,8 +103,9 @@ class ImitationConfig:
     root_deviation_threshold: float = 0.4
     """Terminate when the root is further than this from the reference root (m)."""
     start_noise: float = 0.0
-    """Std of a random offset (rad) on every independent hinge at an episode's start (evaluation
-    uses it to make a deterministic policy's episodes from one start differ)."""
+    """Std of a random offset (rad) on every independent hinge at an episode's start: in training,
+    starts off the reference state (the humanoid prior trains with 0.02); in evaluation, episodes
+    of a deterministic policy from one start that differ (playback uses 0 unless told)."""
     weights: RewardWeights = field(default_factory=RewardWeights)
     scales: RewardScales = field(default_factory=RewardScales)
     seed: int = 0
