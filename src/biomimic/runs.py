@@ -358,7 +358,9 @@ def _stages(run_dir: Path, upto: int | None = None) -> list[tuple[Path | None, d
     """(folder, {run, steps}) of each run a policy was trained through, its first start first,
     following `init_from`: a start's steps are those it had when the fine-tune began (recorded in
     the fine-tune's checkpoints; its newest otherwise). A shipped start stands for its own
-    exported lineage; a start this machine no longer holds has folder and steps None."""
+    exported lineage; a start this machine no longer holds has folder and steps None. A fine-tune
+    counts its steps from 0, so a shipped policy's training is their sum. `upto`: the run's own
+    steps, where not its newest."""
     config = json.loads((Path(run_dir) / CONFIG).read_text())
     state = load_checkpoint(run_dir)
     own = (Path(run_dir), {"run": Path(run_dir).name, "steps": state["global_step"] if upto is None else upto})
@@ -377,22 +379,13 @@ def _stages(run_dir: Path, upto: int | None = None) -> list[tuple[Path | None, d
     return [*_stages(start_dir, fork), own]
 
 
-def lineage(run_dir: Path, upto: int | None = None) -> list[dict]:
-    """The runs a policy was trained through, its first start first: each one's name and steps
-    (None for a start this machine no longer holds). A fine-tune counts its steps from 0, so a
-    shipped policy's training is their sum. `upto`: the run's own steps, where not its newest."""
-    return [stage for _, stage in _stages(run_dir, upto)]
-
-
-def lineage_metrics(run_dir: Path, upto: int | None = None, own_only: bool = False) -> str | None:
-    """metrics.csv of every stage of `_stages` in one file, each stage's steps (and iterations)
-    after the ones before it and cut where the next began (the run's own at `upto`), so a
-    fine-tune's learning curves show its whole training; in the last stage's columns (nan where
-    an earlier stage had none). None where a stage's folder or metrics are not on this machine.
-    `own_only`: the run's own rows alone."""
+def joined_metrics(stages: list[tuple[Path | None, dict]]) -> str | None:
+    """The metrics of `stages` in one file, each stage's steps (and iterations) after the ones
+    before it and cut where the next began, so a fine-tune's learning curves show its whole
+    training; in the last stage's columns (nan where an earlier stage had none). None where a
+    stage's folder or metrics are not on this machine."""
     tables = []
-    stages = _stages(run_dir, upto)
-    for folder, stage in stages[-1:] if own_only else stages:
+    for folder, stage in stages:
         path = None if folder is None else metrics_path(folder)
         if path is None or not path.is_file():
             return None
@@ -417,7 +410,8 @@ def export_policy(run_dir: Path, out: Path, note: str = "", checkpoint: str = LA
     """Copy a run's config and a policy (actor, critic, normalizer; no optimizer; the latest or
     the `checkpoint` named) to `out`, with its `lineage` in policy.json."""
     state = load_checkpoint(run_dir, checkpoint)
-    trained_through = lineage(run_dir, state["global_step"])
+    stages = _stages(run_dir, state["global_step"])  # read once: each stage's checkpoint and config
+    trained_through = [stage for _, stage in stages]
     out.mkdir(parents=True, exist_ok=True)
     config = json.loads((Path(run_dir) / CONFIG).read_text())
     config["runs_dir"] = "runs"  # not the exporting machine's folder
@@ -441,10 +435,10 @@ def export_policy(run_dir: Path, out: Path, note: str = "", checkpoint: str = LA
     info["lineage"] = trained_through
     if all(r["steps"] is not None for r in trained_through):
         info["steps_with_starts"] = sum(r["steps"] for r in trained_through)
-    metrics = lineage_metrics(run_dir, state["global_step"])
-    info["metrics"] = "every stage" if metrics is not None and len(trained_through) > 1 else "this run's"
+    metrics = joined_metrics(stages)
+    info["metrics"] = "every stage" if metrics is not None and len(stages) > 1 else "this run's"
     if metrics is None:  # a start is not on this machine
-        metrics = lineage_metrics(run_dir, state["global_step"], own_only=True)
+        metrics = joined_metrics(stages[-1:])
     write_atomic(out / "policy.json", json.dumps(info, indent=2))
     if metrics is not None:
         write_atomic(out / METRICS, metrics)
