@@ -12,6 +12,7 @@ function here is a no-op.
 
 from __future__ import annotations
 
+import atexit
 import os
 from dataclasses import dataclass
 
@@ -54,7 +55,14 @@ def init_world(device: str = "cpu") -> World:
         torch.cuda.set_device(own)  # NCCL's collectives run on the current device
     if not dist.is_initialized():
         dist.init_process_group("nccl" if own.startswith("cuda") else "gloo")
+        # Left to interpreter shutdown, gloo's threads sometimes die joinable (std::terminate, exit -6).
+        atexit.register(_close_group)
     return World(dist.get_rank(), dist.get_world_size(), local_rank, local, own)
+
+
+def _close_group() -> None:
+    if dist.is_initialized():
+        dist.destroy_process_group()
 
 
 def rank_device(device: str, local_rank: int) -> str:
