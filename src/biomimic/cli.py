@@ -131,6 +131,39 @@ class Eval:
 
 
 @dataclass
+class PickCheckpoint:
+    """Evaluate each of a run's checkpoints the same way and rank them (success, then MPJPE);
+    print the table and write checkpoints.json. Ship the best with `export-policy --checkpoint`,
+    and report it from another seed: the pick favours this evaluation's episodes."""
+
+    run: tyro.conf.Positional[str]
+    pattern: str = "*.pt"
+    """Which files of the run's checkpoints/ folder (latest.pt is left out): e.g. 'kept_*'
+    (those `train --keep-every` keeps)."""
+    num_envs: int = 100
+    """Episodes per checkpoint, one per environment."""
+    episode_steps: int = 300
+    seed: int = 1234
+    whole_clips: bool = True
+    """Each clip from its first frame (see `eval --whole-clips`); false: random phases."""
+    start_noise: float = 0.02
+    """Hinge offsets (rad) at the start, so that a clip's episodes differ."""
+    out: Path | None = None
+
+    def execute(self) -> None:
+        from biomimic.analysis.evaluate import write_eval
+        from biomimic.analysis.pick import pick_checkpoint, table
+        from biomimic.runs import run_and_output
+
+        run, out = run_and_output(self.run, self.out, "checkpoints.json")
+        evaluation = {"num_envs": self.num_envs, "episode_steps": self.episode_steps, "seed": self.seed,
+                      "whole_clips": self.whole_clips, "start_noise": self.start_noise}  # fmt: skip
+        result = pick_checkpoint(run, self.pattern, **evaluation)
+        print(table(result))
+        print(f"best: {result['best']}; written: {write_eval(result, out)}")
+
+
+@dataclass
 class Render:
     """Write an MP4 of a run's policy with its reference motion as a ghost beside it."""
 
@@ -602,6 +635,7 @@ COMMANDS = {
     "train-gait": TrainGait,
     "train-assist": TrainAssist,
     "eval": Eval,
+    "pick-checkpoint": PickCheckpoint,
     "render": Render,
     "view": View,
     "plot": Plot,

@@ -96,17 +96,28 @@ def _step_files(run_dir: Path) -> list[Path]:
     return sorted((Path(run_dir) / "checkpoints").glob("step_*.pt"), reverse=True)
 
 
-def save_checkpoint(run_dir: Path, state: dict, step: int, keep: int = 3) -> Path:
-    """Write `checkpoints/step_<step>.pt`, then `latest.pt` with the same content."""
+def save_checkpoint(run_dir: Path, state: dict, step: int, keep: int = 3, keep_every: int = 0) -> Path:
+    """Write `checkpoints/step_<step>.pt`, then `latest.pt` with the same content; only the
+    newest `keep` step files stay. With `keep_every`, the first checkpoint at or past each
+    multiple of it is also written as `kept_step_<step>.pt`, never removed: candidates to pick
+    from when a policy's quality swings between checkpoints (`biomimic pick-checkpoint`)."""
     ckpt_dir = Path(run_dir) / "checkpoints"
     path = ckpt_dir / f"step_{step:010d}.pt"
     with atomic_open(path, "wb", crash_label="checkpoint") as f:
         torch.save(state, f)
+    if keep_every > 0 and step // keep_every not in {s // keep_every for s in kept_steps(run_dir)}:
+        with atomic_open(ckpt_dir / f"kept_step_{step:010d}.pt", "wb", crash_label="kept checkpoint") as f:
+            torch.save(state, f)
     with atomic_open(ckpt_dir / LATEST, "wb", crash_label="latest") as f:
         torch.save(state, f)
     for old in _step_files(run_dir)[keep:]:
         old.unlink()
     return path
+
+
+def kept_steps(run_dir: Path) -> list[int]:
+    files = (Path(run_dir) / "checkpoints").glob("kept_step_*.pt")
+    return sorted(int(p.stem.removeprefix("kept_step_")) for p in files)
 
 
 def load_checkpoint(run_dir: Path, name: str | None = None) -> dict:
@@ -354,15 +365,15 @@ def run_and_output(name_or_run: str | os.PathLike, given: Path | None, name: str
     return run, out
 
 
-def _stages(run_dir: Path, upto: int | None = None) -> list[tuple[Path | None, dict]]:
+def _stages(run_dir: Path, upto: int | None = None, state: dict | None = None) -> list[tuple[Path | None, dict]]:
     """(folder, {run, steps}) of each run a policy was trained through, its first start first,
     following `init_from`: a start's steps are those it had when the fine-tune began (recorded in
     the fine-tune's checkpoints; its newest otherwise). A shipped start stands for its own
     exported lineage; a start this machine no longer holds has folder and steps None. A fine-tune
     counts its steps from 0, so a shipped policy's training is their sum. `upto`: the run's own
-    steps, where not its newest."""
+    steps, where not its newest; `state`: the run's checkpoint they come from, where already read."""
     config = json.loads((Path(run_dir) / CONFIG).read_text())
-    state = load_checkpoint(run_dir)
+    state = load_checkpoint(run_dir) if state is None else state
     own = (Path(run_dir), {"run": Path(run_dir).name, "steps": state["global_step"] if upto is None else upto})
     start = config.get("init_from")
     if not start:
@@ -410,7 +421,7 @@ def export_policy(run_dir: Path, out: Path, note: str = "", checkpoint: str = LA
     """Copy a run's config and a policy (actor, critic, normalizer; no optimizer; the latest or
     the `checkpoint` named) to `out`, with its `lineage` in policy.json."""
     state = load_checkpoint(run_dir, checkpoint)
-    stages = _stages(run_dir, state["global_step"])  # read once: each stage's checkpoint and config
+    stages = _stages(run_dir, state["global_step"], state)  # read once: each stage's checkpoint and config
     trained_through = [stage for _, stage in stages]
     out.mkdir(parents=True, exist_ok=True)
     config = json.loads((Path(run_dir) / CONFIG).read_text())

@@ -129,3 +129,28 @@ def test_update_improves_a_bandit():
         )
         ppo.update(r, torch.zeros(256))
     assert abs(float(ppo.act_deterministic(obs[:1])) - 0.5) < 0.15
+
+
+def _one_large_update(cfg: PPOConfig) -> PPO:
+    """A PPO after one update on a rollout whose advantages push the mean far (a large KL)."""
+    torch.manual_seed(0)
+    ppo = PPO(1, 1, cfg)
+    obs = torch.ones(256, 1)
+    nobs, action, logp = ppo.act(obs)
+    rollout = Rollout(obs=obs[None], actions=action[None], logprobs=logp[None],
+                      values=ppo.normalized_value(nobs)[None], rewards=100 * action.squeeze(-1)[None],
+                      dones=torch.ones(1, 256))  # fmt: skip
+    ppo.update(rollout, torch.zeros(256))
+    return ppo
+
+
+@pytest.mark.parametrize("floor", [1e-5, 1e-6])
+def test_the_adaptive_learning_rate_stops_at_its_floor(floor):
+    cfg = PPOConfig(learning_rate=1e-4, desired_kl=1e-9, epochs=8, minibatches=4, width=16, blocks=1,
+                    init_log_std=-3.0, min_learning_rate=floor)  # fmt: skip
+    assert _one_large_update(cfg).learning_rate == pytest.approx(max(floor, 1e-4 / 1.5**32))
+
+
+def test_a_learning_rate_floor_of_zero_is_a_config_error():
+    with pytest.raises(ConfigError, match="min_learning_rate"):
+        PPO(10, 3, PPOConfig(min_learning_rate=0.0))

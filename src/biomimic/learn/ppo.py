@@ -32,6 +32,10 @@ class PPOConfig:
     lr_schedule: Literal["constant", "linear", "adaptive"] = "adaptive"
     """'adaptive' scales the learning rate to keep the policy KL near `desired_kl` (as rsl_rl)."""
     desired_kl: float = 0.01
+    min_learning_rate: float = 1e-5
+    """The adaptive schedule's floor (rsl_rl's). A policy of many actions with a small std passes
+    the KL target even at 1e-5, so it keeps moving at the floor's pace and its quality swings
+    between checkpoints; a lower floor lets the schedule hold the target."""
     width: int = 256
     blocks: int = 2
     init_log_std: float = -1.0
@@ -69,6 +73,8 @@ class PPO:
             raise ConfigError(f"max_action_std must be >= 0 (0: no cap), got {cfg.max_action_std}")
         if not 0 <= cfg.noise_correlation < 1:
             raise ConfigError(f"noise_correlation must be in [0, 1), got {cfg.noise_correlation}")
+        if cfg.min_learning_rate <= 0:
+            raise ConfigError(f"min_learning_rate must be > 0, got {cfg.min_learning_rate}")
         self.cfg = cfg
         self.agent = ActorCritic(obs_dim, act_dim, cfg.width, cfg.blocks, cfg.init_log_std, cfg.max_action_std)
         self.agent.to(device)
@@ -202,7 +208,7 @@ class PPO:
                 if cfg.lr_schedule == "adaptive":
                     approx_kl = mean(approx_kl, self.world)  # every rank adapts alike
                     if approx_kl > 2.0 * cfg.desired_kl:
-                        self.learning_rate = max(1e-5, self.learning_rate / 1.5)
+                        self.learning_rate = max(cfg.min_learning_rate, self.learning_rate / 1.5)
                     elif 0.0 < approx_kl < cfg.desired_kl / 2.0:
                         self.learning_rate = min(1e-2, self.learning_rate * 1.5)
                     for group in self.optimizer.param_groups:

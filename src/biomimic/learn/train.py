@@ -47,6 +47,9 @@ class TrainConfig:
     """Folder name under runs_dir (default: <body>-<timestamp>)."""
     checkpoint_every: int = 10
     """Write a checkpoint every this many PPO iterations (and at the end)."""
+    keep_every: int = 0
+    """Also keep the first checkpoint past every this many steps for good (`kept_step_*.pt`; the
+    periodic ones are rotated, three kept): candidates for `biomimic pick-checkpoint`. 0: none."""
     torch_threads: int = 0
     """PyTorch CPU threads for the PPO update (0: all cores). Rollouts run torch on one thread,
     beside the simulator's threads (see `sim/threads.py`)."""
@@ -198,7 +201,8 @@ class Trainer:
         """The run's checkpoint (rank 0 writes it; the other ranks hold the same parameters)."""
         if not self.world.main:
             return None
-        return runs.save_checkpoint(self.run_dir, self.checkpoint_state(), self.global_step)
+        state, keep_every = self.checkpoint_state(), self.cfg.keep_every
+        return runs.save_checkpoint(self.run_dir, state, self.global_step, keep_every=keep_every)
 
     def _collect(self, obs: dict[str, torch.Tensor], stats: dict):
         """A rollout of `rollout_steps` from `obs`: one `Rollout` per agent, the next observation
@@ -358,6 +362,8 @@ def check_train_config(cfg: TrainConfig) -> None:
     for flag, value in positive.items():
         if value < 1:
             raise ConfigError(f"{flag} must be at least 1, got {value}")
+    if cfg.keep_every < 0:
+        raise ConfigError(f"--keep-every must be 0 (none kept) or a number of steps, got {cfg.keep_every}")
     if cfg.ppo.minibatches > cfg.ppo.rollout_steps * cfg.task.num_envs:
         raise ConfigError(
             f"--ppo.minibatches {cfg.ppo.minibatches} is more than the {cfg.ppo.rollout_steps * cfg.task.num_envs} "
