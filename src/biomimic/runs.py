@@ -385,25 +385,37 @@ def _stages(run_dir: Path, upto: int | None = None, state: dict | None = None) -
         return [(None, {"run": Path(start).name, "steps": fork}), own]
     info = start_dir / "policy.json"
     exported = json.loads(info.read_text()).get("lineage") if info.is_file() else None
-    if exported:
-        return [*((None, dict(stage)) for stage in exported), own]
+    if exported:  # the shipped folder stands for its last stage (its metrics may hold them all)
+        *before, last = exported
+        return [*((None, dict(stage)) for stage in before), (start_dir, dict(last)), own]
     return [*_stages(start_dir, fork), own]
 
 
 def joined_metrics(stages: list[tuple[Path | None, dict]]) -> str | None:
     """The metrics of `stages` in one file, each stage's steps (and iterations) after the ones
     before it and cut where the next began, so a fine-tune's learning curves show its whole
-    training; in the last stage's columns (nan where an earlier stage had none). None where a
+    training; in the last stage's columns (nan where an earlier stage had none). A shipped
+    policy exported with every stage's metrics stands for the stages up to it. None where a
     stage's folder or metrics are not on this machine."""
-    tables = []
+    tables: list[tuple[list[str], list[dict], int] | None] = []
+    before = 0  # the steps of the stages already passed
     for folder, stage in stages:
-        path = None if folder is None else metrics_path(folder)
-        if path is None or not path.is_file():
+        if stage["steps"] is None:
             return None
+        path = None if folder is None else metrics_path(folder)
+        steps = stage["steps"]
+        if folder is not None and _holds_every_stage(folder):
+            tables, steps = [], before + steps  # its file already joins the stages up to it
+        before += stage["steps"]
+        if path is None or not path.is_file():
+            tables.append(None)
+            continue
         with path.open(newline="") as f:
             reader = csv.DictReader(f)
-            rows = [r for r in reader if None not in r.values() and int(r["step"]) <= stage["steps"]]
-            tables.append((reader.fieldnames or [], rows, stage["steps"]))
+            rows = [r for r in reader if None not in r.values() and int(r["step"]) <= steps]
+            tables.append((reader.fieldnames or [], rows, steps))
+    if any(t is None for t in tables):
+        return None
     header = tables[-1][0]
     if "step" not in header or "iteration" not in header:
         return None
@@ -415,6 +427,11 @@ def joined_metrics(stages: list[tuple[Path | None, dict]]) -> str | None:
         steps += stage_steps
         iterations += int(rows[-1]["iteration"]) if rows else 0
     return "\n".join(lines) + "\n"
+
+
+def _holds_every_stage(folder: Path) -> bool:
+    info = Path(folder) / "policy.json"
+    return info.is_file() and json.loads(info.read_text()).get("metrics") == "every stage"
 
 
 def export_policy(run_dir: Path, out: Path, note: str = "", checkpoint: str = LATEST) -> Path:

@@ -154,6 +154,12 @@ def test_export_of_a_fine_tune_keeps_every_stage(tmp_path):
         rows = list(csv.DictReader(f))
     assert [int(r["step"]) for r in rows] == [64, 128, 192] and [int(r["iteration"]) for r in rows] == [1, 2, 3]
     assert [r["sps"] for r in rows[:2]] == ["nan", "nan"] and float(rows[2]["sps"]) > 0  # the last stage's columns
+    third = train(dataclasses.replace(tune, run_name="c", init_from=str(tmp_path / "shipped")))  # from the export
+    info = json.loads((export_policy(third, tmp_path / "third") / "policy.json").read_text())
+    assert info["lineage"] == [{"run": "a", "steps": 128}, {"run": "b", "steps": 64}, {"run": "c", "steps": 64}]
+    assert info["metrics"] == "every stage"  # the shipped start's file held the stages before it
+    with (tmp_path / "third" / "metrics.csv").open() as f:
+        assert [int(r["step"]) for r in csv.DictReader(f)] == [64, 128, 192, 256]
     chosen = export_policy(first, tmp_path / "chosen", checkpoint="step_0000000128.pt")  # one evaluation picked
     info = json.loads((chosen / "policy.json").read_text())
     assert info["global_step"] == 128 and info["checkpoint"] == "step_0000000128.pt"
