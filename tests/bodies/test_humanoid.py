@@ -192,13 +192,21 @@ def test_standing_on_its_own_pd_for_a_second():
 def test_the_bundled_cmu_clips_load_on_the_humanoid():
     """CMU motion capture retargeted onto the default humanoid ships with its acknowledgement;
     the clip the retargeter flagged (111_10, 5.2 cm site error against a 5 cm threshold) is held
-    out as the test split, the prior's unseen clip (the other get-up is in train)."""
+    out as the test split, the prior's unseen clip (the other get-up is in train). No training
+    clip's calibration fitted a marker offset the size of a segment (the pick up's first version
+    had 43 cm, and its feet off the floor), and the pick up stands on its feet."""
     from biomimic.motion.library import load_motion, load_motions
 
     clips = load_motions("cmu", "humanoid", "train")
     assert sorted(m.metadata["name"] for m in clips) == ["02_02", "111_11", "111_18"]
     assert all(m.body == "humanoid" and "mocap.cs.cmu.edu" in m.metadata["acknowledgement"] for m in clips)
-    assert all(m.fps == 30.0 and not m.metadata["quality"]["flagged"] for m in clips)
+    for m in clips:
+        quality = m.metadata["quality"]
+        assert m.fps == 30.0 and quality["site_rmse_m"] < 0.05 and m.metadata["calibration"]["max_offset_m"] < 0.2
+        assert all(r.startswith("max_self_penetration_m") for r in quality["reasons"])  # arms by the thighs
+    pick_up = next(m for m in clips if m.metadata["name"] == "111_18")
+    ankles = [pick_up.site_names.index(f"mimic_ankle_{side}") for side in "lr"]
+    assert np.median(pick_up.site_pos[:, ankles, 2].min(axis=1)) < 0.06
     assert load_motion("walk", "humanoid").metadata["name"] == "02_02"
     assert [m.metadata["name"] for m in load_motions("cmu", "humanoid", "test")] == ["111_10"]
 

@@ -75,7 +75,7 @@ def test_the_pair_trains_with_its_noise_capped():
     assert AssistTrainConfig().ppo.max_action_std == AblationConfig().ppo.max_action_std == 0.1
 
 
-def test_evaluate_pair_plays_the_whole_clip(prior, tmp_path):
+def test_evaluate_pair_plays_the_whole_clip(prior, tmp_path, capsys):
     cfg = TrainConfig(task=AssistConfig(num_envs=4, nthread=1), runs_dir=str(tmp_path), run_name="pair", ppo=TINY,
                       progress=False, init_from=str(prior))  # fmt: skip
     run = train(cfg)
@@ -93,6 +93,8 @@ def test_evaluate_pair_plays_the_whole_clip(prior, tmp_path):
     from biomimic.cli import main
 
     assert main(["eval", str(run), "--motion", "cmu"]) == 2  # its own pair clips only: refused by name
+    assert main(["pick-checkpoint", str(run)]) == 2  # ranks single-person runs only
+    assert "is a pair run" in capsys.readouterr().err
 
 
 def test_demo_assist_plays_the_shipped_pair_policy(tmp_path, capsys):

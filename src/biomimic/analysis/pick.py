@@ -15,6 +15,7 @@ from biomimic.analysis.evaluate import evaluate
 from biomimic.errors import ConfigError
 from biomimic.learn.train import load_run_config
 from biomimic.runs import LATEST
+from biomimic.tasks.recipes import AssistConfig
 
 
 def candidates(run_dir: Path, pattern: str = "*.pt") -> list[str]:
@@ -40,29 +41,18 @@ def _score(row: dict) -> tuple[float, float]:
 
 def pick_checkpoint(run_dir: Path, pattern: str = "*.pt", progress: bool = True, **evaluation) -> dict:
     """Evaluate every checkpoint of `candidates` with the same `evaluation` (the keyword
-    arguments of `evaluate`; a pair run: `num_envs` episodes of its trained condition) and rank
-    them. The result's `best` is the first of `ranked`."""
+    arguments of `evaluate`) and rank them. The result's `best` is the first of `ranked`."""
     run_dir = Path(run_dir)
+    if isinstance(load_run_config(run_dir).task, AssistConfig):
+        raise ConfigError(f"{run_dir} is a pair run: rank its checkpoints with `biomimic eval --checkpoint` each")
     rows = []
     for name in candidates(run_dir, pattern):
-        result = _evaluate(run_dir, name, progress, evaluation)
+        result = evaluate(run_dir, checkpoint=name, progress=progress, **evaluation)
         rows.append({"checkpoint": name, "step": checkpoint_step(name), "success_rate": result["success_rate"],
                      "mpjpe_mm": result["mpjpe_mm"]})  # fmt: skip
     ranked = sorted(rows, key=_score)
     return {"run": str(run_dir), "pattern": pattern, "evaluation": evaluation, "best": ranked[0]["checkpoint"],
             "ranked": ranked}  # fmt: skip
-
-
-def _evaluate(run_dir: Path, checkpoint: str, progress: bool, evaluation: dict) -> dict:
-    from biomimic.tasks.recipes import AssistConfig
-
-    if isinstance(load_run_config(run_dir).task, AssistConfig):
-        from biomimic.analysis.assist_eval import evaluate_pair
-
-        episodes, seed = evaluation.get("num_envs", 100), evaluation.get("seed", 1234)
-        pair = evaluate_pair(run_dir, episodes, seed, checkpoint, robustness=False, baselines=False)
-        return pair["conditions"]["trained dynamics"]
-    return evaluate(run_dir, checkpoint=checkpoint, progress=progress, **evaluation)
 
 
 def table(result: dict) -> str:

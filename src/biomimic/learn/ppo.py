@@ -33,9 +33,9 @@ class PPOConfig:
     """'adaptive' scales the learning rate to keep the policy KL near `desired_kl` (as rsl_rl)."""
     desired_kl: float = 0.01
     min_learning_rate: float = 1e-5
-    """The adaptive schedule's floor (rsl_rl's). A policy of many actions with a small std passes
-    the KL target even at 1e-5, so it keeps moving at the floor's pace and its quality swings
-    between checkpoints; a lower floor lets the schedule hold the target."""
+    """The adaptive schedule's floor (rsl_rl's). A policy of many actions with a small std can pass
+    the KL target even at 1e-5, and then goes on moving at the floor's pace; a lower floor lets
+    the schedule hold the target."""
     width: int = 256
     blocks: int = 2
     init_log_std: float = -1.0
