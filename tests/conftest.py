@@ -48,7 +48,7 @@ def _metric_steps(run) -> list[int]:
         return [int(r["step"]) for r in csv.DictReader(f)]
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")  # a function, no state: module-scoped fixtures use it too
 def tiny_config():
     """Make a TrainConfig of a run small enough to train in seconds."""
     return _tiny_config

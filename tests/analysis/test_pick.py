@@ -10,24 +10,14 @@ from biomimic.analysis.evaluate import evaluate
 from biomimic.analysis.pick import candidates, pick_checkpoint
 from biomimic.cli import main
 from biomimic.errors import ConfigError
-from biomimic.learn.ppo import PPOConfig
-from biomimic.learn.train import TrainConfig, resume, train
+from biomimic.learn.train import resume, train
 from biomimic.runs import kept_steps
-from biomimic.tasks import ImitationConfig
 
 
 @pytest.fixture(scope="module")
-def kept_run(tmp_path_factory):
-    cfg = TrainConfig(
-        task=ImitationConfig(num_envs=4, nthread=2),
-        runs_dir=str(tmp_path_factory.mktemp("runs")),
-        run_name="kept",
-        ppo=PPOConfig(total_steps=512, rollout_steps=16, width=32, blocks=1),
-        checkpoint_every=2,  # every 128 steps
-        keep_every=200,
-        progress=False,
-    )
-    return train(cfg)
+def kept_run(tmp_path_factory, tiny_config):
+    cfg = tiny_config(tmp_path_factory.mktemp("runs"), "kept", total=512)  # a checkpoint every 128 steps
+    return train(dataclasses.replace(cfg, keep_every=200))
 
 
 def test_the_first_checkpoint_past_each_multiple_is_kept(kept_run):
