@@ -369,6 +369,8 @@ class AddSeat:
 
     path: tyro.conf.Positional[Path]
     out: Path | None = None
+    backrest: bool = True
+    """A chair's back behind the seat, where the trunk is furthest back (off: a stool or a box)."""
 
     def execute(self) -> None:
         import dataclasses as dc
@@ -380,7 +382,7 @@ class AddSeat:
         motion = Motion.load(self.path)
         body = load_body(motion.body)
         motion.check_body(body.model)
-        seat = infer_seat(motion, body.model)
+        seat = infer_seat(motion, body.model, forward_axis=body.info.forward_axis if self.backrest else None)
         dc.replace(motion, metadata={**motion.metadata, "seat": seat.as_metadata()}).save(self.out or self.path)
         print(json.dumps({"motion": str(self.out or self.path), "seat": seat.as_metadata()}))
 

@@ -191,24 +191,34 @@ def test_standing_on_its_own_pd_for_a_second():
 
 def test_the_bundled_cmu_clips_load_on_the_humanoid():
     """CMU motion capture retargeted onto the default humanoid ships with its acknowledgement;
-    the clip the retargeter flagged (111_10, 5.2 cm site error against a 5 cm threshold) is held
-    out as the test split, the prior's unseen clip (the other get-up is in train). No training
-    clip's calibration fitted a marker offset the size of a segment (the pick up's first version
-    had 43 cm, and its feet off the floor), and the pick up stands on its feet."""
+    one get-up (111_10) is held out as the test split, the prior's unseen clip (the other is in
+    train). No clip's calibration fitted a marker offset the size of a segment (the pick up's
+    first version had 43 cm, and its feet off the floor), and the pick up stands on its feet. The
+    pelvis is tilted as the capture measured it: subject 111 stands alike at the end of both
+    get-ups and the pick up (their versions calibrated on the sites alone stood 40 degrees
+    forward in one get-up and 40 back in the other)."""
     from biomimic.motion.library import load_motion, load_motions
+    from biomimic.motion.quality import pelvis_tilt
 
     clips = load_motions("cmu", "humanoid", "train")
+    test = load_motions("cmu", "humanoid", "test")
     assert sorted(m.metadata["name"] for m in clips) == ["02_02", "111_11", "111_18"]
-    assert all(m.body == "humanoid" and "mocap.cs.cmu.edu" in m.metadata["acknowledgement"] for m in clips)
-    for m in clips:
-        quality = m.metadata["quality"]
-        assert m.fps == 30.0 and quality["site_rmse_m"] < 0.05 and m.metadata["calibration"]["max_offset_m"] < 0.2
+    assert [m.metadata["name"] for m in test] == ["111_10"]
+    body = load_body("humanoid")
+    standing = {}
+    for m in clips + test:
+        quality, calibration = m.metadata["quality"], m.metadata["calibration"]
+        assert m.body == "humanoid" and "mocap.cs.cmu.edu" in m.metadata["acknowledgement"]
+        assert m.fps == 30.0 and quality["site_rmse_m"] < 0.05 and calibration["max_offset_m"] < 0.2
         assert all(r.startswith("max_self_penetration_m") for r in quality["reasons"])  # arms by the thighs
+        assert "source_pelvis_tilt_deg" in calibration
+        standing[m.metadata["name"]] = float(np.median(pelvis_tilt(body.model, m.qpos[-20:], body.info.forward_axis)))
+    subject_111 = [standing[c] for c in ("111_10", "111_11", "111_18")]
+    assert max(subject_111) - min(subject_111) < 15.0 and min(subject_111) > 0
     pick_up = next(m for m in clips if m.metadata["name"] == "111_18")
     ankles = [pick_up.site_names.index(f"mimic_ankle_{side}") for side in "lr"]
     assert np.median(pick_up.site_pos[:, ankles, 2].min(axis=1)) < 0.06
     assert load_motion("walk", "humanoid").metadata["name"] == "02_02"
-    assert [m.metadata["name"] for m in load_motions("cmu", "humanoid", "test")] == ["111_10"]
 
 
 def test_libraries_joined_by_commas_are_one_training_set():

@@ -9,7 +9,7 @@ from biomimic.bodies import load_body
 from biomimic.motion.dataset import ClipConverter, DatasetConfig, SourceOptions
 from biomimic.motion.kinematics import site_poses
 from biomimic.motion.library import load_motion
-from biomimic.motion.markers import MarkerSet
+from biomimic.motion.markers import REST_ROTATION, MarkerSet
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import QualityThresholds, foot_heights, hip_flexion, pelvis_tilt
 from biomimic.motion.retarget import RetargetConfig, Retargeter, standing_frame
@@ -129,3 +129,35 @@ def test_a_hunched_walk_is_flagged():
     q = out.metadata["quality"]
     assert q["pelvis_tilt_deg"] > QualityThresholds().max_pelvis_tilt_deg and q["flagged"]
     assert any(r.startswith("pelvis_tilt_deg") and "static-trial" in r for r in q["reasons"])
+
+
+def _tilted_stance(body, degrees: float, frames: int) -> np.ndarray:
+    """The humanoid standing with its pelvis pitched forward by `degrees` about its lateral axis,
+    hips and lower spine turned back as much, so legs and trunk stand as before: only the pelvis
+    differs, and no hip site moves."""
+    q = np.tile(body.model.qpos0, (frames, 1))
+    half = np.radians(degrees) / 2
+    q[:, 3:7] = [np.cos(half), 0.0, np.sin(half), 0.0]  # about +y, the lateral axis (x forward)
+    for joint in ("l_hip_y", "r_hip_y", "spine1_y"):
+        q[:, body.model.joint(joint).qposadr[0]] = -np.radians(degrees)
+    return q
+
+
+def test_a_source_with_a_rest_pose_sets_the_pelvis_tilt_positions_cannot():
+    """Site positions hardly see a pelvis pitched about the hip axis (the lumbar joints make up
+    the rest): without orientations the calibration holds it level; a source whose orientations
+    have a rest pose (BVH, SMPL: `REST_ROTATION`) has it tilted as measured, 20 degrees."""
+    body = load_body("humanoid")
+    q = _tilted_stance(body, 20.0, 20)
+    ids = np.array(body.mimic_site_ids)
+    pos, mat = site_poses(body.model, q, ids)
+    _, mat0 = site_poses(body.model, body.model.qpos0[None], ids)
+    names = [n for n, _ in body.info.mimic_sites]
+    posed = mat @ np.swapaxes(mat0, -1, -2)  # each segment's turn from the rest pose, identity there
+    fwd = body.info.forward_axis
+    blind = Retargeter(body).retarget(MarkerSet(30.0, names, pos, None, "positions only"))
+    assert abs(pelvis_tilt(body.model, blind.qpos, fwd).mean()) < 5.0
+    bvh_like = MarkerSet(30.0, names, pos, posed, "bvh-like", {REST_ROTATION: np.eye(3).tolist()})
+    seen = Retargeter(body).retarget(bvh_like)
+    assert np.abs(pelvis_tilt(body.model, seen.qpos, fwd) - 20.0).max() < 3.0
+    assert abs(seen.metadata["calibration"]["source_pelvis_tilt_deg"] - 20.0) < 0.5

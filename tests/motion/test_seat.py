@@ -15,7 +15,16 @@ from biomimic.bodies import load_body
 from biomimic.cli import main
 from biomimic.errors import ConfigError, MotionFormatError
 from biomimic.motion import Motion
-from biomimic.motion.seat import PATCH_SPACING, SITTING_BODIES, Seat, infer_seat, lay_out, lowest_points
+from biomimic.motion.seat import (
+    PATCH_SPACING,
+    SEAT_DEPTH,
+    SEAT_WIDTH,
+    SITTING_BODIES,
+    TRUNK_BODIES,
+    Seat,
+    infer_seat,
+    lay_out,
+)
 from biomimic.tasks import ImitationConfig, make_task
 
 LIBRARY = Path(__file__).parents[2] / "src/biomimic/motion/data/humanoid_cmu"
@@ -37,25 +46,38 @@ def _seat_contacts(model, data, seat: int) -> dict[str, float]:
     return out
 
 
-def test_the_inferred_seat_is_under_the_thighs_and_touches_nothing_else():
-    motion = _unseated("111_11")
+@pytest.mark.parametrize("clip", ["111_11", "111_10"])
+def test_the_inferred_chair_holds_the_seated_frames_and_touches_nothing_else(clip):
+    """Over every frame nothing goes into the seat or its back; the pelvis and thighs meet the
+    seat's top and the trunk its back (within 1 mm, MuJoCo's own contacts with a 1 mm margin);
+    no hand, wrist or elbow touches either: in these clips the hands hang beside the thighs and
+    reach in front of the seat below its top, and its sides are drawn in for them."""
+    motion = _unseated(clip)
     body = load_body("humanoid")
-    seat = infer_seat(motion, body.model)
+    seat = infer_seat(motion, body.model, forward_axis=body.info.forward_axis)
     assert 0.3 < seat.height < 0.5  # a chair scaled to a 1.75 m person
-    scene = load_body("humanoid", None, (("seat", seat.box()),))
-    data, sid = mujoco.MjData(scene.model), scene.model.geom("seat").id
-    sitting = np.flatnonzero(np.isin(scene.model.geom_bodyid, [scene.model.body(b).id for b in SITTING_BODIES]))
-    lows, touched = [], set()
+    assert seat.x_max - seat.x_min < SEAT_DEPTH or seat.width < SEAT_WIDTH  # drawn in for the hands
+    scene = load_body("humanoid", None, tuple(seat.boxes("seat")))
+    data = mujoco.MjData(scene.model)
+    parts = {"seat": set(SITTING_BODIES), "seat_back": set(TRUNK_BODIES)}
+    for name in parts:
+        scene.model.geom_margin[scene.model.geom(name).id] = 1e-3
+    touched, nearest = {n: set() for n in parts}, dict.fromkeys(parts, np.inf)
     for frame in range(motion.num_frames):
         data.qpos[:] = motion.qpos[frame]
         mujoco.mj_forward(scene.model, data)
-        contacts = _seat_contacts(scene.model, data, sid)
-        touched |= set(contacts)
-        assert all(d > -1e-6 for d in contacts.values()), f"frame {frame} sinks into the seat: {contacts}"
-        if motion.qpos[frame, 2] < 0.6:
-            lows.append(lowest_points(scene.model, data, sitting).min())
-    assert touched and touched <= set(SITTING_BODIES)
-    assert min(lows) == pytest.approx(seat.height, abs=1e-6)  # the top meets the lowest seated point
+        for name in parts:
+            contacts = _seat_contacts(scene.model, data, scene.model.geom(name).id)
+            assert all(d > -1e-6 for d in contacts.values()), f"frame {frame} goes into the {name}: {contacts}"
+            touched[name] |= set(contacts)
+            nearest[name] = min([nearest[name], *contacts.values()])
+    for name, allowed in parts.items():
+        assert touched[name] and touched[name] <= allowed, (name, touched[name])
+        assert nearest[name] < 1e-3  # the top meets the lowest seated point over it; the back, the trunk
+
+
+def test_without_a_heading_the_seat_has_no_back():
+    assert infer_seat(_unseated("111_11"), load_body("humanoid").model).back is None
 
 
 def test_a_motion_that_does_not_start_seated_gets_no_seat():
@@ -68,6 +90,8 @@ def test_a_motion_that_does_not_start_seated_gets_no_seat():
     [
         ({"height": 0.4, "width": 0.4}, "must hold height"),
         ({"height": 0.4, "x": [0.3, 0.1], "width": 0.4}, "no volume"),
+        ({"height": 0.4, "x": [0.1, 0.3], "width": 0.4, "back": [[0, 0], [1, 1]]}, "must hold height"),
+        ({"height": 0.4, "x": [0.1, 0.3], "width": 0.4, "back": [[0, 0, 1], [1, 1, 0.5]]}, "no volume"),
     ],
 )
 def test_a_malformed_seat_is_named(meta, match):
@@ -82,9 +106,10 @@ def test_seated_clips_get_their_own_patch_and_the_others_stay():
     assert placed[0] is walk
     np.testing.assert_allclose(placed[1].qpos[:, 0], rise.qpos[:, 0] + PATCH_SPACING)
     np.testing.assert_allclose(placed[1].qpos[:, 1:], rise.qpos[:, 1:])
-    (name, box), = boxes  # fmt: skip
+    (name, box), (back_name, back) = boxes  # fmt: skip
     seat = Seat.of(rise)
     assert name == "seat1" and box.center[0] == pytest.approx(0.5 * (seat.x_min + seat.x_max) + PATCH_SPACING)
+    assert back_name == "seat1_back" and back.center[0] == pytest.approx(box.center[0])
     assert lay_out([walk]) == ([walk], ())
 
 
@@ -113,8 +138,12 @@ def test_seated_clips_need_level_ground():
 
 def test_add_seat_writes_the_seat_and_refuses_a_standing_clip(tmp_path, capsys):
     path = _unseated("111_11").save(tmp_path / "rise.npz")
+    body = load_body("humanoid")
     assert main(["add-seat", str(path)]) == 0
-    assert Seat.of(Motion.load(path)) == infer_seat(_unseated("111_11"), load_body("humanoid").model)
+    chair = infer_seat(_unseated("111_11"), body.model, forward_axis=body.info.forward_axis)
+    assert Seat.of(Motion.load(path)) == chair and chair.back is not None
+    assert main(["add-seat", str(path), "--no-backrest"]) == 0
+    assert Seat.of(Motion.load(path)) == infer_seat(_unseated("111_11"), body.model)
     walk = Motion.load(LIBRARY / "02_02.npz").save(tmp_path / "walk.npz")
     before = hashlib.sha256(walk.read_bytes()).hexdigest()
     assert main(["add-seat", str(walk), "--out", str(tmp_path / "x.npz")]) == 2

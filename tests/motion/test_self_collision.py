@@ -40,9 +40,11 @@ def test_crossed_legs_are_measured():
 
 @pytest.mark.parametrize("avoid", [False, True])
 def test_the_arm_transfer_keeps_the_arm_out_of_the_trunk_when_asked(avoid):
-    """Frames of CMU's get-up (subject 111, seated, arms low) carried onto MyoBimanualArm: the
-    targets put the right arm up to 5 cm into the thorax (6 cm later in the clip); with the collision limit the IK stops
-    it at the thorax (the clip's first 40 frames, calibrated on the first as the whole clip is)."""
+    """Frames of CMU's get-up (subject 111, seated, arms low) carried onto MyoBimanualArm, the
+    right elbow and hand targets drawn 16 cm towards the other shoulder over the window (the
+    humanoid's first retarget of this clip put them 5-6 cm into the thorax; the retarget with the
+    capture's pelvis tilt does not): the IK follows them into the thorax, and the report flags it;
+    with the collision limit the IK stops the arm at the thorax."""
     from importlib.resources import files
 
     from biomimic.motion.arm_transfer import ARM_ORIENTATION_COST, ARM_SMOOTHING_COST, arms_onto_fixed_trunk
@@ -51,7 +53,13 @@ def test_the_arm_transfer_keeps_the_arm_out_of_the_trunk_when_asked(avoid):
     body = load_body("bimanual")
     source = Motion.load(files("biomimic.motion.data") / "humanoid_cmu" / "111_10.npz")
     full = arms_onto_fixed_trunk(source, body)
-    window = MarkerSet(full.fps, full.names, full.positions[:40], full.rotations[:40])
+    pos = full.positions[:40].copy()
+    site = {n: k for k, n in enumerate(full.names)}
+    inwards = pos[:, site["mimic_shoulder_l"]] - pos[:, site["mimic_shoulder_r"]]
+    inwards *= np.linspace(0.0, 0.16, 40)[:, None] / np.linalg.norm(inwards, axis=1, keepdims=True)
+    for name in ("mimic_elbow_r", "mimic_hand_r"):  # from none at the calibration frame (0), so no offset takes it
+        pos[:, site[name]] += inwards
+    window = MarkerSet(full.fps, full.names, pos, full.rotations[:40])
     cfg = RetargetConfig(
         fit_scale=False,
         orientation_cost=ARM_ORIENTATION_COST,

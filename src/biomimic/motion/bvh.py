@@ -20,7 +20,7 @@ import numpy as np
 from biomimic.errors import MotionFormatError
 from biomimic.motion.guard import guarded_loader
 from biomimic.motion.kinematics import axis_rotation
-from biomimic.motion.markers import MarkerSet
+from biomimic.motion.markers import REST_ROTATION, MarkerSet
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 MAX_DEPTH = 200  # joints below the root; a human skeleton has under 30
@@ -212,5 +212,6 @@ def load_bvh(path: str | os.PathLike, unit: str = "cm", up_axis: str = "y") -> M
             rot[:, j] = parent_rot @ local_rot
             pos[:, j] = pos[:, joint.parent] + np.einsum("tij,tj->ti", parent_rot, translation)
     names = [j.name for j in joints]
-    meta = {"format": "bvh", "channels": int(data.shape[1]), "dropped_rest_pose_frame": rest}
+    meta = {"format": "bvh", "channels": int(data.shape[1]), "dropped_rest_pose_frame": rest,
+            REST_ROTATION: np.eye(3).tolist()}  # fmt: skip
     return MarkerSet(fps, names, pos, rot, str(path), meta).to_world(unit, up_axis)

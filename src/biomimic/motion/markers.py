@@ -38,6 +38,12 @@ def up_rotation(up_axis: str) -> np.ndarray:
     raise MotionFormatError(f"up axis must be one of {UP_AXES}, got {up_axis!r}")
 
 
+# Metadata key: the world orientation (3x3) every segment has in the source's rest pose (a BVH's
+# zero channels, SMPL's zero pose: upright, standing), where the source's orientations say how a
+# segment is posed and not only where it points; `Retargeter.calibrate` reads the pelvis tilt there.
+REST_ROTATION = "rest_rotation"
+
+
 @dataclass
 class MarkerSet:
     """Named point trajectories (T, M, 3) in metres, z up, with optional orientations."""
@@ -103,6 +109,8 @@ class MarkerSet:
             )
         rot = None if self.rotations is None else R @ self.rotations
         meta = dict(self.metadata, converted_from={"unit": unit, "up_axis": up_axis})
+        if REST_ROTATION in meta:
+            meta[REST_ROTATION] = (R @ np.asarray(meta[REST_ROTATION])).tolist()
         return MarkerSet(self.fps, list(self.names), pos, rot, self.source, meta)
 
     def combine(self, groups: dict[str, list[str]], trim_ends: bool = False) -> MarkerSet:

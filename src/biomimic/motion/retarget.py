@@ -23,7 +23,7 @@ from biomimic.bodies.registry import independent_joints
 from biomimic.bodies.scene import Body
 from biomimic.errors import MotionFormatError
 from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, self_collision_pairs, site_poses
-from biomimic.motion.markers import MarkerSet
+from biomimic.motion.markers import REST_ROTATION, MarkerSet
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import QualityThresholds, foot_heights, has_feet, pelvis_tilt, retarget_quality
 from biomimic.motion.signals import resample_grid, smooth, true_runs
@@ -84,7 +84,9 @@ class RetargetConfig:
     heading free): left free, pelvis markers that sit off the body's sites tilt the fitted pelvis,
     and the offsets then carry that tilt, and the hips' with it, through the whole clip. Applied
     on a static trial, and on a clip's frame where a free fit finds the pelvis within
-    `max_pelvis_tilt_deg` of level (a subject tilted further is left tilted, and flagged)."""
+    `max_pelvis_tilt_deg` of level (a subject tilted further is left tilted, and flagged). A
+    source with segment orientations and a rest pose (BVH, SMPL) says how its pelvis is tilted at
+    that frame: the pelvis is held at that tilt instead, whatever the free fit finds."""
     fix_skate: bool = True
     fix_ground: bool = True
     stance_height: float = 0.05
@@ -111,6 +113,7 @@ class Calibration:
     rotation_offsets: np.ndarray | None  # (S, 3, 3)
     frame: int | None = None  # the clip's calibration frame; None: a static trial
     level_pelvis: bool = False
+    source_pelvis_tilt_deg: float | None = None  # the source's forward tilt the pelvis was held at, not level
 
     def as_dict(self) -> dict:
         return {
@@ -118,7 +121,20 @@ class Calibration:
             "max_offset_m": float(np.linalg.norm(self.position_offsets, axis=1).max(initial=0.0)),
             "frame": "static trial" if self.frame is None else int(self.frame),
             "level_pelvis": self.level_pelvis,
+            **({} if self.source_pelvis_tilt_deg is None else {"source_pelvis_tilt_deg": self.source_pelvis_tilt_deg}),
         }
+
+
+def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3, 3) that turns unit vector `a` onto the direction of `b`."""
+    b = b / np.linalg.norm(b)
+    axis, c = np.cross(a, b), float(a @ b)
+    if c < -1 + 1e-9:  # opposite: a half turn about any axis normal to a
+        n = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        n /= np.linalg.norm(n)
+        return 2 * np.outer(n, n) - np.eye(3)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + k + k @ k / (1 + c)
 
 
 def standing_frame(targets: MarkerSet) -> int:
@@ -378,7 +394,7 @@ class Retargeter:
             targets.fps, names, targets.positions * scale, targets.rotations, targets.source, targets.metadata
         )
         offsets = np.zeros((len(names), 3))
-        rot_offsets = None
+        rot_offsets, source_tilt = None, None
         level = self.cfg.level_pelvis and self.body.free_root
         if self.cfg.fit_offsets:
             if static is not None:
@@ -394,29 +410,56 @@ class Retargeter:
             one = MarkerSet(targets.fps, names, np.stack([source_pos, source_pos]), None, targets.source)
             H = self._marker_heading(one)[0]
             standing = static is not None
-            q = self._calibration_pose(names, source_pos, None, standing)
-            # Levelled only where the free fit finds the pelvis near level (marker placement); a
-            # subject tilted further is tilted, and its report says so.
-            tilt = pelvis_tilt(self.model, q[None], self.forward_axis)
-            level = level and (standing or abs(float(tilt[0])) <= self.thresholds.max_pelvis_tilt_deg)
-            if level:
-                q = self._calibration_pose(names, source_pos, H, standing)
+            swing = None if static is not None else self._source_pelvis_swing(targets, frame)
+            if level and swing is not None:
+                # The source measured the pelvis's tilt (its orientation against its rest pose):
+                # site positions alone hardly constrain it (a pelvis turned about the hip axis
+                # moves no hip site, the lumbar joints make up the rest), so a free fit may tilt
+                # it tens of degrees either way, and the orientation offsets then carry that tilt
+                # through the whole clip.
+                q = self._calibration_pose(names, source_pos, swing @ H, standing)
+                source_tilt = float(pelvis_tilt(self.model, q[None], self.forward_axis)[0])
+            else:
+                q = self._calibration_pose(names, source_pos, None, standing)
+                # Levelled only where the free fit finds the pelvis near level (marker placement);
+                # a subject tilted further is tilted, and its report says so.
+                tilt = pelvis_tilt(self.model, q[None], self.forward_axis)
+                level = level and (standing or abs(float(tilt[0])) <= self.thresholds.max_pelvis_tilt_deg)
+                if level:
+                    q = self._calibration_pose(names, source_pos, H, standing)
             ids = [self.site_ids[self.site_names.index(n)] for n in names]
             pos, mat = site_poses(self.model, q[None], np.array(ids))
             offsets = np.einsum("sji,sj->si", mat[0], source_pos - pos[0])  # world -> each site's frame
             if source_rot is not None and targets.metadata.get("frame") != SITE_FRAMES:
                 # Source segment frames differ from the body's site frames by a fixed rotation.
                 rot_offsets = np.swapaxes(source_rot, -1, -2) @ mat[0]
-        calib = Calibration(scale, offsets, rot_offsets, None if static is not None else frame, level)
+        calib = Calibration(scale, offsets, rot_offsets, None if static is not None else frame, level, source_tilt)
         self._place_markers(names, offsets)
         if rot_offsets is not None:
             scaled = MarkerSet(targets.fps, names, scaled.positions, scaled.rotations @ rot_offsets, targets.source,
                                targets.metadata)  # fmt: skip
         return scaled, calib
 
+    def _source_pelvis_swing(self, targets: MarkerSet, frame: int) -> np.ndarray | None:
+        """The rotation (3, 3, world) that tilts the vertical to where the source's pelvis
+        segment has its rest pose's vertical at `frame`: the pelvis tilt and obliquity the source
+        measured, its heading left out. None where the source has no orientations, no rest pose
+        (`REST_ROTATION`) or no point on the body's root segment."""
+        rest = targets.metadata.get(REST_ROTATION)
+        if targets.rotations is None or rest is None or not self.body.free_root:
+            return None
+        root = int(self.model.jnt_bodyid[0])
+        bodies = [self.model.site_bodyid[self.site_ids[self.site_names.index(n)]] for n in targets.names]
+        on_root = [k for k, b in enumerate(bodies) if b == root]
+        if not on_root:
+            return None
+        up = targets.rotations[frame, on_root[0]] @ np.asarray(rest).T @ np.array([0.0, 0.0, 1.0])
+        return minimal_rotation(np.array([0.0, 0.0, 1.0]), up)
+
     def _calibration_pose(self, names: list[str], pos: np.ndarray, heading: np.ndarray | None, standing: bool):
-        """The pose fitted to one frame's sites by position, with the pelvis level at `heading`
-        (a yaw matrix; None: free) and, for a static trial, the joints at the standing pose."""
+        """The pose fitted to one frame's sites by position, with the pelvis held at `heading`
+        times its standing orientation (a yaw, or a yaw then the source's tilt; None: free) and,
+        for a static trial, the joints at the standing pose."""
         priors = []
         if heading is not None:
             root = int(self.ik_model.jnt_bodyid[0])

@@ -22,7 +22,7 @@ import numpy as np
 
 from biomimic.errors import MotionFormatError
 from biomimic.motion.guard import guarded_loader
-from biomimic.motion.markers import MarkerSet
+from biomimic.motion.markers import REST_ROTATION, MarkerSet
 
 MODEL_PATH_ENV = "BIOMIMIC_SMPL_MODEL"
 MODEL_ARRAYS = ("v_template", "shapedirs", "J_regressor", "kintree_table")
@@ -352,5 +352,6 @@ def load_smplx(
 
 def joint_markers(model, betas, pose, trans, fps, path, up_axis, kind) -> MarkerSet:
     pos, rot = model.forward(betas, pose, trans)
-    meta = {"format": kind, "model_file": Path(model.path).name, "num_betas": int(np.size(betas))}
+    meta = {"format": kind, "model_file": Path(model.path).name, "num_betas": int(np.size(betas)),
+            REST_ROTATION: np.eye(3).tolist()}  # fmt: skip
     return MarkerSet(fps, model.joint_names, pos, rot, str(path), meta).to_world("m", up_axis)
