@@ -126,7 +126,9 @@ class Calibration:
 
 
 def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation (3, 3) that turns unit vector `a` onto the direction of `b`."""
+    """The smallest rotation (3, 3) that turns unit vector `a` onto the direction of `b`.
+    (MuJoCo's `mju_quatZ2Vec` agrees to rounding for `a` = z, but the IK's redundant spine turns
+    rounding into tenths of a radian: the bundled clips were made with this one.)"""
     b = b / np.linalg.norm(b)
     axis, c = np.cross(a, b), float(a @ b)
     if c < -1 + 1e-9:  # opposite: a half turn about any axis normal to a
