@@ -75,7 +75,8 @@ class Eval:
     random phase; either way an episode succeeds when it tracks episode_steps or to its clip's end."""
     motion: str | None = None
     """Evaluate on other clips than the run trained on (held-out ones): a motion file, a library
-    folder or bundled library, several joined by commas; e.g. a clip of `cmu` left out of its split."""
+    folder or bundled library, several joined by commas; e.g. a clip of `cmu` left out of its split.
+    A pair run: a pair file or a folder of pair files (episode i plays clip i mod K)."""
     split: str | None = None
     """The split of --motion's libraries (train, test, all); default: the run's."""
     start_noise: float = 0.0
@@ -97,10 +98,10 @@ class Eval:
         if isinstance(load_run_config(run).task, AssistConfig):  # a pair: one episode per environment, whole clip
             from biomimic.analysis.assist_eval import evaluate_pair, table
 
-            if self.motion is not None or self.split is not None or self.start_noise:
+            if self.split is not None or self.start_noise:
                 raise ConfigError(
-                    f"{run} is a pair run: it evaluates on its own pair clips with its own start noise "
-                    "(no --motion, --split, --start-noise)"
+                    f"{run} is a pair run: it evaluates whole pair clips with its own start noise "
+                    "(no --split, --start-noise; --motion takes a pair file or a folder of them)"
                 )
             c = self.pair_conditions
             result = evaluate_pair(
@@ -111,6 +112,7 @@ class Eval:
                 robustness=c,
                 baselines=c,
                 sample_actions=self.sample_actions,
+                motion=self.motion,
             )
             print(table(result))
         else:
@@ -388,6 +390,28 @@ class AddSeat:
 
 
 @dataclass
+class Retime:
+    """Write a motion played faster or slower at the same frame rate (training data for a
+    performer of another tempo: a quicker get-up, a slower walk); its scene (a seat) is kept."""
+
+    path: tyro.conf.Positional[Path]
+    out: tyro.conf.Positional[Path]
+    speed: float = 1.5
+    """How many times as fast (0.5: half speed)."""
+
+    def execute(self) -> None:
+        from biomimic.bodies import load_body
+        from biomimic.motion import Motion
+
+        motion = Motion.load(self.path)
+        body = load_body(motion.body)
+        motion.check_body(body.model)
+        retimed = motion.retimed(self.speed, body.model)
+        retimed.save(self.out)
+        print(json.dumps({"motion": str(self.out), "name": retimed.metadata["name"], "frames": retimed.num_frames}))
+
+
+@dataclass
 class MotionInfo:
     """Validate a motion file (against its body) and print its summary and contact quality."""
 
@@ -651,6 +675,7 @@ COMMANDS = {
     "bench-retarget": BenchRetarget,
     "motion-info": MotionInfo,
     "add-seat": AddSeat,
+    "retime": Retime,
     "build-walk": BuildWalk,
     "retarget": Retarget,
     "retarget-pair": RetargetPair,

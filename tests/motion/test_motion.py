@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -119,3 +121,30 @@ def test_resample_keeps_period_and_unit_quaternions(walk, legs22):
     np.testing.assert_allclose(np.linalg.norm(r.qpos[:, 3:7], axis=1), 1.0, atol=1e-9)
     # Every second frame of a 200 -> 100 Hz resample is an original frame.
     np.testing.assert_allclose(r.qpos[5], walk.qpos[10], atol=1e-9)
+
+
+def test_retimed_plays_the_same_path_faster_at_the_same_frame_rate(legs22):
+    m = _tiny(legs22)
+    m = replace(m, qvel=np.full_like(m.qvel, 0.5), metadata={"name": "rise", "seat": {"height": 0.4}})
+    fast = m.retimed(2.0, legs22.model)
+    assert fast.fps == m.fps and fast.num_frames == 10
+    np.testing.assert_allclose(fast.qpos[:, 0], m.qpos[::2, 0], atol=1e-12)  # frame k is the original's 2k
+    np.testing.assert_allclose(fast.qvel, 1.0)  # velocities double
+    assert fast.metadata == {"name": "rise_x2", "seat": {"height": 0.4}, "retimed_speed": 2.0}
+
+
+def test_retimed_walk_keeps_its_loop(walk, legs22):
+    slow = walk.retimed(0.5, legs22.model)
+    assert abs(slow.duration - 2 * walk.duration) < 1.5 / walk.fps
+    assert slow.cyclic
+    np.testing.assert_allclose(slow.loop_offset, walk.loop_offset)
+
+
+@pytest.mark.parametrize("speed", ["0", "-1", "nan"])
+def test_retime_refuses_a_speed_that_is_not_positive_and_writes_nothing(tmp_path, legs22, capsys, speed):
+    from biomimic.cli import main
+
+    src = _tiny(legs22).save(tmp_path / "m.npz")
+    assert main(["retime", str(src), str(tmp_path / "out.npz"), "--speed", speed]) == 2
+    assert "speed must be a positive finite number" in capsys.readouterr().err
+    assert not (tmp_path / "out.npz").exists()

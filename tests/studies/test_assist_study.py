@@ -90,9 +90,21 @@ def test_evaluate_pair_plays_the_whole_clip(prior, tmp_path, capsys):
     assert noisy["actions"] == "sampled"  # the training noise (std 0.37 rad here) changes what happens
     assert noisy["conditions"]["trained dynamics"]["mpjpe_mm"] != pytest.approx(row["mpjpe_mm"], rel=1e-3)
 
+    # On other pair clips (a specialist on every clip a generalist covers): episode i plays clip i mod K.
+    from biomimic.motion.help_up import help_up_pair
+
+    clips = tmp_path / "clips"
+    for tempo, name in ((1.0, "a"), (1.2, "b")):
+        help_up_pair(tempo=tempo, name=name)[0].save(clips / f"{name}.npz")
+    other = evaluate_pair(run, episodes=4, robustness=False, baselines=False, motion=str(clips))
+    per_clip = other["conditions"]["trained dynamics"]["per_clip"]
+    assert other["motion"] == str(clips) and list(per_clip) == ["a", "b"]
+    assert [c["episodes"] for c in per_clip.values()] == [2, 2]
+    assert per_clip["a"]["clip_steps"] == 174 < per_clip["b"]["clip_steps"]
+
     from biomimic.cli import main
 
-    assert main(["eval", str(run), "--motion", "cmu"]) == 2  # its own pair clips only: refused by name
+    assert main(["eval", str(run), "--split", "test"]) == 2  # whole pair clips only: refused by name
     assert main(["pick-checkpoint", str(run)]) == 2  # ranks single-person runs only
     assert "is a pair run" in capsys.readouterr().err
 

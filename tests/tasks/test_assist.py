@@ -184,3 +184,45 @@ def test_physical_state_initialization_restarts_from_kept_simulated_states():
     t._reset_where(torch.ones(4, dtype=torch.bool))
     torch.testing.assert_close(t.sim.state().qpos, kept[:1].expand(4, -1), atol=1e-5, rtol=0)
     assert (t.start == 31).all() and (t.t == 0).all()
+
+
+def test_reset_puts_each_environment_on_its_own_pair_clip(tmp_path):
+    """Two help-up variants of different tempo: `clips` starts environment i on clip clips[i]
+    (its recipient at that clip's frame), and a clip or start outside the clips is refused."""
+    from biomimic.errors import ConfigError
+    from biomimic.motion.help_up import help_up_pair
+
+    for tempo, name in ((1.0, "a"), (1.2, "b")):
+        help_up_pair(tempo=tempo, name=name)[0].save(tmp_path / f"{name}.npz")
+    t = make_task(AssistConfig(num_envs=4, nthread=1, motion=str(tmp_path)))
+    lengths = t.lengths.tolist()
+    assert t.clip_names == ["a", "b"] and lengths[1] > lengths[0]
+    starts = torch.tensor([0, 0, lengths[0] + 5, 70])
+    t.reset(starts=starts, clips=torch.tensor([0, 1, 1, 0]))
+    assert t.clip.tolist() == [0, 1, 1, 0]
+    rec = t.roles["recipient"]
+    want = rec.ref.at(starts, t.clip, ("qpos",)).qpos
+    torch.testing.assert_close(t.reference_qpos()[:, rec.qpos], want)
+    slower = rec.ref.at(starts[3:], torch.ones(1, dtype=torch.long), ("qpos",)).qpos[0]
+    assert (want[3] - slower).abs().max() > 0.01  # frame 70 of the other tempo is another pose
+    with pytest.raises(ConfigError, match="clips must be 4 indices"):
+        t.reset(starts=torch.zeros(4, dtype=torch.long), clips=torch.tensor([0, 1, 2, 0]))
+    with pytest.raises(ConfigError, match="within their clips"):
+        t.reset(starts=starts, clips=torch.tensor([0, 1, 0, 0]))  # frame lengths[0] + 5 is past clip a
+
+
+def test_the_command_line_sets_any_joint_groups_impairment():
+    """Per-group tables are one GROUP=VALUE,... argument, so the HHI-Assist setting (hips and
+    trunk capped, nothing else) is reachable from `train-assist`, not only the default's keys."""
+    import tyro
+
+    from biomimic.studies.assist.cli import AssistTrainConfig
+    from biomimic.tasks.impairment import group_table
+
+    hhi = ["--task.impairment.mass", "1", "--task.impairment.gain.groups", "",
+           "--task.impairment.torque-limit.groups", "hips=20, trunk=40"]  # fmt: skip
+    assert tyro.cli(AssistTrainConfig, args=hhi).task.impairment == HHI_ASSIST
+    assert tyro.cli(AssistTrainConfig, args=[]).task.impairment == PUBLIC
+    for bad in ("hips:20", "hips=strong", "hips=nan"):
+        with pytest.raises(ValueError, match="is not GROUP=NUMBER"):
+            group_table(bad)

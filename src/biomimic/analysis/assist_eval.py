@@ -68,17 +68,21 @@ def conditions(trained: Impairment, robustness: bool = True, baselines: bool = T
 def evaluate_condition(
     run_dir: Path, episodes: int, seed: int, checkpoint: str, start_noise: float, sample: bool = False, **overrides
 ) -> dict:
-    """One row of the table: `episodes` from the clip's start under the task `overrides`."""
+    """One row of the table: `episodes` from their clip's start under the task `overrides`,
+    episode i playing clip i mod K (each clip's figures also apart, in `per_clip`)."""
     overrides = {"start_noise": start_noise, "psi_share": 0.0, **overrides}
     _, task, policies = load_policy(run_dir, episodes, 10**6, seed, checkpoint, **overrides)
     n, rec = episodes, task.roles["recipient"]
-    final_height = float(rec.ref.at(rec.ref.lengths[:1] - 1, torch.zeros(1, dtype=torch.long), ("qpos",)).root_height)
+    clips = torch.arange(n) % task.num_clips
+    every = torch.arange(task.num_clips)
+    final_height = rec.ref.at(rec.ref.lengths - 1, every, ("qpos",)).root_height[clips]
     alive, frames = torch.ones(n, dtype=torch.bool), torch.zeros(n)
     sway, sway_sq, peak = torch.zeros(n), torch.zeros(n), torch.zeros(n)
     errors = {k: torch.zeros(n) for k in ("mpjpe_mm", "supporter_site_error_cm", "recipient_site_error_cm")}
     success = torch.zeros(n, dtype=torch.bool)
     ended_by = {r: torch.zeros(n, dtype=torch.bool) for r in ROLES}  # beyond its thresholds when the episode ended
-    for step in play(task, policies, task.reset(starts=torch.zeros(n, dtype=torch.long)), 10**6, sample=sample):
+    obs = task.reset(starts=torch.zeros(n, dtype=torch.long), clips=clips)
+    for step in play(task, policies, obs, 10**6, sample=sample):
         r, e = step.result, step.result.metrics
         live = alive.float()
         for k in errors:
@@ -96,15 +100,23 @@ def evaluate_condition(
             break
     count = frames.clamp_min(1)
     std = (sway_sq / count - (sway / count).square()).clamp_min(0).sqrt()
+    mpjpe = errors["mpjpe_mm"] / count
+    per_clip = {
+        name: {"episodes": int(mine.sum()), "success_rate": float(success[mine].float().mean()),
+               "mpjpe_mm": float(mpjpe[mine].mean()), "clip_steps": int(task.lengths[c])}
+        for c, name in enumerate(task.clip_names)
+        if (mine := clips == c).any()
+    }  # fmt: skip
     return {
         "success_rate": float(success.float().mean()),
-        "mpjpe_mm": float((errors["mpjpe_mm"] / count).mean()),
+        "mpjpe_mm": float(mpjpe.mean()),
         **{f"{r}_mpjpe_mm": float(10 * (errors[f"{r}_site_error_cm"] / count).mean()) for r in ROLES},
         "recipient_balance_std_cm": float(std.mean()),
         "recipient_peak_torque_nm": float(peak.mean()),
         **{f"ended_by_{r}": float(ended_by[r].float().mean()) for r in ROLES},
         "episode_length_mean": float(frames.mean()),
-        "clip_steps": int(task.lengths[0]),
+        "clip_steps": int(task.lengths[clips].max()),  # the longest clip's
+        "per_clip": per_clip,
     }
 
 
@@ -117,16 +129,23 @@ def evaluate_pair(
     robustness: bool = True,
     baselines: bool = True,
     sample_actions: bool = False,
+    motion: str | None = None,
 ) -> dict:
     """The evaluation table of a pair run: one row per condition (`conditions`); the policies'
-    mean actions, or with `sample_actions` actions drawn as in training."""
-    trained = load_run_config(Path(run_dir)).task.impairment
+    mean actions, or with `sample_actions` actions drawn as in training. `motion`: other pair
+    clips than the run trained on (a pair file or a folder of them: a specialist on every clip
+    a generalist covers)."""
+    cfg = load_run_config(Path(run_dir)).task
+    other = {} if motion is None else {"motion": motion}
     rows = {
-        name: evaluate_condition(Path(run_dir), episodes, seed, checkpoint, start_noise, sample_actions, **overrides)
-        for name, overrides in conditions(trained, robustness, baselines).items()
+        name: evaluate_condition(
+            Path(run_dir), episodes, seed, checkpoint, start_noise, sample_actions, **other, **overrides
+        )
+        for name, overrides in conditions(cfg.impairment, robustness, baselines).items()
     }
     return {"run": str(run_dir), "checkpoint": checkpoint, "episodes": episodes, "start_noise_rad": start_noise,
-            "actions": "sampled" if sample_actions else "mean", "conditions": rows}  # fmt: skip
+            "motion": motion or cfg.motion, "actions": "sampled" if sample_actions else "mean",
+            "conditions": rows}  # fmt: skip
 
 
 def table(result: dict) -> str:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -266,6 +266,19 @@ class Motion:
             metadata=meta,
             stance=stance,
         )
+
+    def retimed(self, speed: float, model: mujoco.MjModel) -> Motion:
+        """The same motion played `speed` times as fast, at the same frame rate: data
+        augmentation for a policy that must also meet a faster or slower performer (one real
+        get-up rises in 0.8 s, another in 0.4). Velocities scale with the speed; the path, the
+        sites, the stance and the scene (a seat) are those of the original."""
+        if not (np.isfinite(speed) and speed > 0):
+            raise MotionFormatError(f"speed must be a positive finite number, got {speed}")
+        played = replace(self, fps=self.fps * speed, qvel=self.qvel * speed)
+        out = played.resample(self.fps, model) if speed != 1.0 else played
+        name = self.metadata.get("name") or "motion"
+        meta = dict(self.metadata, name=f"{name}_x{speed:g}", retimed_speed=speed)
+        return replace(out, fps=self.fps, metadata=meta)
 
 
 def write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], crash_label: str) -> Path:

@@ -202,14 +202,16 @@ class AssistTask:
     def _start_span(self, clip: torch.Tensor) -> torch.Tensor:
         return (self.lengths[clip] - 1 - self.lookahead - 10).clamp_min(1)
 
-    def _reset_where(self, mask: torch.Tensor, starts: torch.Tensor | None = None) -> None:
+    def _reset_where(
+        self, mask: torch.Tensor, starts: torch.Tensor | None = None, clips: torch.Tensor | None = None
+    ) -> None:
         n, dev = self.num_envs, self.device
         if starts is None:
             clip = self.sampler.sample(n)
             u = torch.rand(n, generator=self.generator, device=dev)
             start = (u * self._start_span(clip)).long()
         else:
-            clip, start = torch.zeros_like(starts), starts
+            clip, start = (torch.zeros_like(starts) if clips is None else clips), starts
         qpos = self.qpos0.expand(n, -1).clone()
         qvel = torch.zeros(n, self.scene.model.nv, device=dev)
         refs = {}
@@ -247,14 +249,20 @@ class AssistTask:
             root_vel = qvel[:, role.qvel][:, role.entity.root_v : role.entity.root_v + 3]
             role.prev_root_vel = torch.where(rows, root_vel, role.prev_root_vel)
 
-    def reset(self, starts: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def reset(self, starts: torch.Tensor | None = None, clips: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Every environment afresh: sampled starts (and physical states), or frames `starts`
-        of the first clip."""
+        of the first clip or of `clips` (one pair clip per environment)."""
+        if clips is not None:
+            clips = torch.as_tensor(clips, dtype=torch.long, device=self.device)
+            known = clips.shape == (self.num_envs,) and 0 <= clips.min() and clips.max() < self.num_clips
+            if starts is None or not known:
+                raise ConfigError(f"clips must be {self.num_envs} indices in [0, {self.num_clips}) beside starts")
         if starts is not None:
             starts = torch.as_tensor(starts, dtype=torch.long, device=self.device)
-            if starts.shape != (self.num_envs,) or starts.min() < 0 or starts.max() >= int(self.lengths[0]):
-                raise ConfigError(f"starts must be {self.num_envs} frames in [0, {int(self.lengths[0])})")
-        self._reset_where(torch.ones(self.num_envs, dtype=torch.bool, device=self.device), starts)
+            length = self.lengths[0 if clips is None else clips].expand(self.num_envs)
+            if starts.shape != (self.num_envs,) or starts.min() < 0 or (starts >= length).any():
+                raise ConfigError(f"starts must be {self.num_envs} frames within their clips, got {starts.tolist()}")
+        self._reset_where(torch.ones(self.num_envs, dtype=torch.bool, device=self.device), starts, clips)
         return self._observe(self._contexts())
 
     def reference_qpos(self) -> torch.Tensor:

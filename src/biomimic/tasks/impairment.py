@@ -6,9 +6,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import mujoco
 import numpy as np
+import tyro
 
 from biomimic.bodies.entity import EntityIndex
 from biomimic.bodies.humanoid import JOINT_GROUPS, joint_group
@@ -19,17 +21,38 @@ ALL = "all"  # a key of `gain` / `torque_limit` that stands for every joint grou
 LOWER_BODY = ("hips", "knees", "ankles", "toes")
 
 
+def group_table(groups: str) -> dict[str, float]:
+    """A per-joint-group table from the command line: `GROUP=VALUE,...` ('' for none)."""
+    out = {}
+    for part in filter(None, (p.strip() for p in groups.split(","))):
+        name, _, value = part.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = float("nan")
+        if not np.isfinite(number):
+            raise ConfigError(f"impairment table entry {part!r} is not GROUP=NUMBER (e.g. hips=20,trunk=40)")
+        out[name.strip()] = number
+    return out
+
+
+# On the command line a table is one `GROUP=VALUE,...` argument (tyro would otherwise offer only
+# the keys of the default table: no way to cap the hips of a recipient whose default caps 'all').
+GroupTable = Annotated[dict[str, float], tyro.conf.arg(constructor=group_table)]
+
+
 @dataclass
 class Impairment:
     """How much weaker or heavier a person is than the body built for them."""
 
     mass: float = 1.0
     """Factor on every body's mass and inertia."""
-    gain: dict[str, float] = field(default_factory=dict)
-    """Joint group (`bodies.humanoid.JOINT_GROUPS`, or 'all') -> factor on its PD gains."""
-    torque_limit: dict[str, float] = field(default_factory=dict)
+    gain: GroupTable = field(default_factory=dict)
+    """Joint group (`bodies.humanoid.JOINT_GROUPS`, or 'all') -> factor on its PD gains; on the
+    command line `--task.impairment.gain.groups hips=0.5,knees=0.5` ('' for none)."""
+    torque_limit: GroupTable = field(default_factory=dict)
     """Joint group (or 'all') -> the most torque its actuators may give (N m), where that is
-    less than the body's own cap."""
+    less than the body's own cap; `--task.impairment.torque-limit.groups hips=20,trunk=40`."""
 
     def check(self) -> None:
         known = set(JOINT_GROUPS) | {ALL}

@@ -74,7 +74,10 @@ class AssistConfig(ImitationConfig):
     motion: str = "help_up"
     site_deviation_threshold: float = 0.25  # m, mean joint deviation (the public config)
     impairment: Impairment = field(default_factory=lambda: copy.deepcopy(PUBLIC))
-    """The recipient's weakness (kappa): the public configuration's by default."""
+    """The recipient's weakness (kappa): by default the public configuration's (mass 0.7, gains
+    hips=0.5,knees=0.5,ankles=0.5,toes=0.5, torque limit all=80); the HHI-Assist setting is
+    `--task.impairment.mass 1 --task.impairment.gain.groups '' --task.impairment.torque-limit.groups
+    hips=20,trunk=40`."""
     contact: ContactReward = field(default_factory=ContactReward)
     assist: AssistReward = field(default_factory=AssistReward)
     power_weights: tuple[float, float] = (0.0005, 0.001)
