@@ -200,3 +200,19 @@ def test_a_run_killed_at_any_write_point_resumes_cleanly(tmp_path, first, then, 
     assert not list(run.rglob("*.tmp"))
     with runs.RunLock(run):  # nobody holds the run any more
         pass
+
+
+def test_ctrl_c_inside_torch_save_stays_an_interrupt(tmp_path, monkeypatch):
+    """torch's zip writer, interrupted mid-write, raises a RuntimeError while closing (seen in CI:
+    'unexpected pos 64 vs 0'), which hid the Ctrl-C behind a traceback and exit status 1."""
+
+    def interrupted_save(state, f):
+        try:
+            raise KeyboardInterrupt
+        finally:
+            raise RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos 64 vs 0")
+
+    monkeypatch.setattr(runs.torch, "save", interrupted_save)
+    with pytest.raises(KeyboardInterrupt):
+        runs.save_checkpoint(tmp_path, {"global_step": 64}, 64)
+    assert not list(tmp_path.rglob("*.pt"))  # nothing half-written left behind

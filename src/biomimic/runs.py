@@ -96,6 +96,19 @@ def _step_files(run_dir: Path) -> list[Path]:
     return sorted((Path(run_dir) / "checkpoints").glob("step_*.pt"), reverse=True)
 
 
+def _save_state(path: Path, state: dict, crash_label: str) -> None:
+    """torch.save through an atomic file. Ctrl-C inside torch.save can surface as the
+    RuntimeError its zip writer raises while closing, the interrupt only its context: that is
+    raised as the interrupt, so a stopped run reports as stopped (the partial file is dropped)."""
+    try:
+        with atomic_open(path, "wb", crash_label=crash_label) as f:
+            torch.save(state, f)
+    except RuntimeError as exc:
+        if isinstance(exc.__context__, KeyboardInterrupt):
+            raise exc.__context__ from None
+        raise
+
+
 def save_checkpoint(run_dir: Path, state: dict, step: int, keep: int = 3, keep_every: int = 0) -> Path:
     """Write `checkpoints/step_<step>.pt`, then `latest.pt` with the same content; only the
     newest `keep` step files stay. With `keep_every`, the first checkpoint at or past each
@@ -103,13 +116,10 @@ def save_checkpoint(run_dir: Path, state: dict, step: int, keep: int = 3, keep_e
     from when a policy's quality swings between checkpoints (`biomimic pick-checkpoint`)."""
     ckpt_dir = Path(run_dir) / "checkpoints"
     path = ckpt_dir / f"step_{step:010d}.pt"
-    with atomic_open(path, "wb", crash_label="checkpoint") as f:
-        torch.save(state, f)
+    _save_state(path, state, "checkpoint")
     if keep_every > 0 and step // keep_every not in {s // keep_every for s in kept_steps(run_dir)}:
-        with atomic_open(ckpt_dir / f"kept_step_{step:010d}.pt", "wb", crash_label="kept checkpoint") as f:
-            torch.save(state, f)
-    with atomic_open(ckpt_dir / LATEST, "wb", crash_label="latest") as f:
-        torch.save(state, f)
+        _save_state(ckpt_dir / f"kept_step_{step:010d}.pt", state, "kept checkpoint")
+    _save_state(ckpt_dir / LATEST, state, "latest")
     for old in _step_files(run_dir)[keep:]:
         old.unlink()
     return path
