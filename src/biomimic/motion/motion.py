@@ -275,7 +275,7 @@ class Motion:
         if not (np.isfinite(speed) and speed > 0):
             raise MotionFormatError(f"speed must be a positive finite number, got {speed}")
         played = replace(self, fps=self.fps * speed, qvel=self.qvel * speed)
-        out = played.resample(self.fps, model) if speed != 1.0 else played
+        out = played.resample(self.fps, model)  # itself at speed 1
         name = self.metadata.get("name") or "motion"
         meta = dict(self.metadata, name=f"{name}_x{speed:g}", retimed_speed=speed)
         return replace(out, fps=self.fps, metadata=meta)
