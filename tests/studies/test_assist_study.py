@@ -1,17 +1,19 @@
 """The pair evaluation and the ablation command on tiny runs: every condition and baseline in
 the table, the baselines doing what they say, ablation arms trained once and resumed."""
 
+import dataclasses
 import json
 
 import pytest
 
 from biomimic.analysis.assist_eval import conditions, evaluate_pair
 from biomimic.analysis.plots import plot_learning_curves
+from biomimic.errors import ConfigError
 from biomimic.learn.ppo import PPOConfig
 from biomimic.learn.train import TrainConfig, train
 from biomimic.studies.assist.ablation import AblationConfig, arm_task, run_ablation
 from biomimic.tasks import ImitationConfig
-from biomimic.tasks.impairment import PUBLIC
+from biomimic.tasks.impairment import HHI_ASSIST, PUBLIC
 from biomimic.tasks.recipes import AssistConfig
 
 TINY = PPOConfig(total_steps=32, rollout_steps=8, width=16, blocks=1)
@@ -42,7 +44,8 @@ def test_ablation_arms_train_once_and_the_table_holds_every_condition(tmp_path, 
                          task=AssistConfig(num_envs=4, nthread=1), ppo=TINY, episodes=2, progress=False)  # fmt: skip
     result = run_ablation(cfg)
     full = result["arms"]["full"]["conditions"]
-    assert len(full) == 8 and list(result["arms"]["no-prior"]["conditions"]) == ["trained dynamics"]
+    assert len(full) == 8
+    assert list(result["arms"]["no-prior"]["conditions"]) == ["trained dynamics", "passive supporter"]
     assert (
         full["passive recipient"]["recipient_peak_torque_nm"]
         < 0.01
@@ -55,10 +58,27 @@ def test_ablation_arms_train_once_and_the_table_holds_every_condition(tmp_path, 
     assert full["replayed recipient"]["recipient_mpjpe_mm"] < 1.0 < full["trained dynamics"]["recipient_mpjpe_mm"]
     assert json.loads((tmp_path / "ab" / "ablation.json").read_text())["arms"].keys() == {"full", "no-prior"}
     assert "no-prior" in (tmp_path / "ab" / "ablation.md").read_text()
+    assert (tmp_path / "ab" / "ablation_curves.png").stat().st_size > 10_000  # the arms' learning curves
     checkpoint = tmp_path / "ab" / "runs" / "full" / "checkpoints" / "latest.pt"
     stamp = checkpoint.stat().st_mtime_ns
     run_ablation(AblationConfig(**{**vars(cfg), "arms": ("full",)}))
     assert checkpoint.stat().st_mtime_ns == stamp  # trained to the budget already: only evaluated
+
+
+def test_a_next_stage_starts_each_arm_from_the_same_arm_of_the_study_before(tmp_path, prior):
+    first = AblationConfig(prior=str(prior), out=tmp_path / "ab", arms=("full", "no-prior"), total_steps=32,
+                           task=AssistConfig(num_envs=4, nthread=1), ppo=TINY, episodes=2, progress=False)  # fmt: skip
+    run_ablation(first)
+    harder = dataclasses.replace(first.task, impairment=HHI_ASSIST)
+    second = dataclasses.replace(first, prior="", after=str(first.out), out=tmp_path / "hhi", task=harder)
+    result = run_ablation(second)
+    for arm in ("full", "no-prior"):
+        config = json.loads((second.out / "runs" / arm / "config.json").read_text())
+        assert config["init_from"] == str(first.out / "runs" / arm)
+        assert config["task"]["impairment"]["torque_limit"] == {"hips": 20.0, "trunk": 40.0}
+    assert result["after"] == str(first.out) and "after each arm of" in (second.out / "ablation.md").read_text()
+    with pytest.raises(ConfigError, match="no trained run for arms \\['no-sharing'\\]"):
+        run_ablation(dataclasses.replace(second, arms=("full", "no-sharing"), out=tmp_path / "x"))
 
 
 def test_each_arm_takes_one_part_out():

@@ -19,6 +19,7 @@ on every joint (`start_noise`), so the deterministic policies meet different epi
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -130,11 +131,12 @@ def evaluate_pair(
     baselines: bool = True,
     sample_actions: bool = False,
     motion: str | None = None,
+    only: Sequence[str] = (),
 ) -> dict:
-    """The evaluation table of a pair run: one row per condition (`conditions`); the policies'
-    mean actions, or with `sample_actions` actions drawn as in training. `motion`: other pair
-    clips than the run trained on (a pair file or a folder of them: a specialist on every clip
-    a generalist covers)."""
+    """The evaluation table of a pair run: one row per condition (`conditions`, or those named
+    in `only`); the policies' mean actions, or with `sample_actions` actions drawn as in
+    training. `motion`: other pair clips than the run trained on (a pair file or a folder of
+    them: a specialist on every clip a generalist covers)."""
     cfg = load_run_config(Path(run_dir)).task
     other = {} if motion is None else {"motion": motion}
     rows = {
@@ -142,6 +144,7 @@ def evaluate_pair(
             Path(run_dir), episodes, seed, checkpoint, start_noise, sample_actions, **other, **overrides
         )
         for name, overrides in conditions(cfg.impairment, robustness, baselines).items()
+        if not only or name in only
     }
     return {"run": str(run_dir), "checkpoint": checkpoint, "episodes": episodes, "start_noise_rad": start_noise,
             "motion": motion or cfg.motion, "actions": "sampled" if sample_actions else "mean",

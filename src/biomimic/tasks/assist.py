@@ -37,7 +37,7 @@ from biomimic.tasks.observations import ObsLayout, concat
 from biomimic.tasks.recipes import RecipeSetup, build_recipe
 from biomimic.tasks.recipes.assist import CONTACT_SENSORS, MOVED_SITES, ROLES, AssistConfig, PairContext
 from biomimic.tasks.reference import ReferenceFrame, ReferenceTrajectory
-from biomimic.tasks.sampling import ClipSampler
+from biomimic.tasks.sampling import ClipSampler, checked_starts
 from biomimic.tasks.terms import BodyIndex, Recipe, root_frame
 
 PASSIVE = 1e-6  # the factor on a passive person's gains and torque caps (scales must be positive)
@@ -252,16 +252,7 @@ class AssistTask:
     def reset(self, starts: torch.Tensor | None = None, clips: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Every environment afresh: sampled starts (and physical states), or frames `starts`
         of the first clip or of `clips` (one pair clip per environment)."""
-        if clips is not None:
-            clips = torch.as_tensor(clips, dtype=torch.long, device=self.device)
-            known = clips.shape == (self.num_envs,) and 0 <= clips.min() and clips.max() < self.num_clips
-            if starts is None or not known:
-                raise ConfigError(f"clips must be {self.num_envs} indices in [0, {self.num_clips}) beside starts")
-        if starts is not None:
-            starts = torch.as_tensor(starts, dtype=torch.long, device=self.device)
-            length = self.lengths[0 if clips is None else clips].expand(self.num_envs)
-            if starts.shape != (self.num_envs,) or starts.min() < 0 or (starts >= length).any():
-                raise ConfigError(f"starts must be {self.num_envs} frames within their clips, got {starts.tolist()}")
+        starts, clips = checked_starts(starts, clips, self.lengths, self.num_envs)
         self._reset_where(torch.ones(self.num_envs, dtype=torch.bool, device=self.device), starts, clips)
         return self._observe(self._contexts())
 

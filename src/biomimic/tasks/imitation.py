@@ -22,7 +22,6 @@ import torch
 
 from biomimic.bodies import Body
 from biomimic.bodies.scene import RoughTerrain, terrain_heights
-from biomimic.errors import ConfigError
 from biomimic.motion.motion import Motion
 from biomimic.sim import Simulator
 from biomimic.sim.base import EntityState, GroundVariants
@@ -32,7 +31,7 @@ from biomimic.tasks.interface import Episodes, LazyObs, StepResult
 from biomimic.tasks.observations import ObsLayout, concat
 from biomimic.tasks.recipes import RecipeSetup, build_recipe
 from biomimic.tasks.reference import ReferenceFrame, ReferenceTrajectory
-from biomimic.tasks.sampling import ClipSampler
+from biomimic.tasks.sampling import ClipSampler, checked_starts
 from biomimic.tasks.terms import STEP_FIELDS, BodyIndex, Frame, StepContext, root_frame
 
 
@@ -192,16 +191,7 @@ class ImitationTask:
         """Start every environment afresh: at sampled reference states, or with `starts` (one
         frame per environment, of the first clip or of `clips`) at those, e.g. to test every
         phase of a walk or every clip from its first frame."""
-        if clips is not None:
-            clips = torch.as_tensor(clips, dtype=torch.long, device=self.device)
-            known = clips.shape == (self.num_envs,) and 0 <= clips.min() and clips.max() < len(self.clip_names)
-            if starts is None or not known:
-                raise ConfigError(f"clips must be {self.num_envs} indices in [0, {len(self.clip_names)}) beside starts")
-        if starts is not None:
-            starts = torch.as_tensor(starts, dtype=torch.long, device=self.device)
-            length = self.ref.lengths[0 if clips is None else clips].expand(self.num_envs)
-            if starts.shape != (self.num_envs,) or starts.min() < 0 or (starts >= length).any():
-                raise ConfigError(f"starts must be {self.num_envs} frames within their clips, got {starts.tolist()}")
+        starts, clips = checked_starts(starts, clips, self.ref.lengths, self.num_envs)
         everyone = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
         self._reset_where(everyone, starts, full=True, clips=clips)
         return {self.agent: self._observe(self._context())}

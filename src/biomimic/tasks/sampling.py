@@ -66,3 +66,23 @@ class ClipSampler:
         rate = fails / count.clamp_min(1.0)
         step = torch.where(count > 0, self.smoothing * (rate - self.failure_rate), 0.0)
         self.failure_rate += step
+
+
+def checked_starts(
+    starts: torch.Tensor | None, clips: torch.Tensor | None, lengths: torch.Tensor, num_envs: int
+) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    """A reset's explicit start frames (and clips) as long tensors on `lengths`' device, or a
+    ConfigError naming what is wrong: one clip index per environment, only beside starts, and
+    each start a frame of its clip (of the first clip when no clips are given)."""
+    device = lengths.device
+    if clips is not None:
+        clips = torch.as_tensor(clips, dtype=torch.long, device=device)
+        known = clips.shape == (num_envs,) and 0 <= clips.min() and clips.max() < len(lengths)
+        if starts is None or not known:
+            raise ConfigError(f"clips must be {num_envs} indices in [0, {len(lengths)}) beside starts")
+    if starts is not None:
+        starts = torch.as_tensor(starts, dtype=torch.long, device=device)
+        length = lengths[0 if clips is None else clips].expand(num_envs)
+        if starts.shape != (num_envs,) or starts.min() < 0 or (starts >= length).any():
+            raise ConfigError(f"starts must be {num_envs} frames within their clips, got {starts.tolist()}")
+    return starts, clips

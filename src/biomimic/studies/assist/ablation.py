@@ -49,6 +49,10 @@ class AblationConfig:
     prior: str = ""
     """The single-person tracking run (or shipped policy) both agents start from; every arm but
     'no-prior' needs it."""
+    after: str = ""
+    """An earlier ablation study's folder: each arm starts from that study's run of the same arm
+    (a curriculum's next stage, e.g. a harder impairment; every arm keeps what it lacks), and
+    --prior is not needed."""
     out: Path = Path("assist-ablation")
     arms: tuple[str, ...] = ARMS
     total_steps: int = 2_000_000
@@ -70,34 +74,49 @@ def _train_arm(cfg: AblationConfig, arm: str) -> Path:
         return resume(run_dir, cfg.total_steps)
     train_cfg = TrainConfig(
         task=arm_task(arm, cfg.task), ppo=ppo, runs_dir=str(cfg.out / "runs"), run_name=arm,
-        init_from="" if arm == "no-prior" else cfg.prior, progress=cfg.progress,
+        init_from=_start_of(cfg, arm), progress=cfg.progress,
     )  # fmt: skip
     return train(train_cfg)
 
 
+def _start_of(cfg: AblationConfig, arm: str) -> str:
+    if cfg.after:
+        return str(Path(cfg.after) / "runs" / arm)
+    return "" if arm == "no-prior" else cfg.prior
+
+
 def run_ablation(cfg: AblationConfig) -> dict:
     from biomimic.analysis.assist_eval import evaluate_pair
+    from biomimic.analysis.plots import plot_runs_together
 
     unknown = [a for a in cfg.arms if a not in ARMS]
     if unknown:
         raise ConfigError(f"unknown ablation arms {unknown}; arms: {', '.join(ARMS)}")
-    if not cfg.prior and any(a != "no-prior" for a in cfg.arms):
+    if cfg.after:
+        missing = [a for a in cfg.arms if not runs.has_checkpoint(Path(_start_of(cfg, a)))]
+        if missing:
+            raise ConfigError(f"--after {cfg.after}: no trained run for arms {missing} under {cfg.after}/runs")
+    elif not cfg.prior and any(a != "no-prior" for a in cfg.arms):
         raise ConfigError("--prior names the single-person tracking run the agents start from")
     cfg.out.mkdir(parents=True, exist_ok=True)
-    result = {"total_steps": cfg.total_steps, "prior": cfg.prior, "arms": {}}
+    result = {"total_steps": cfg.total_steps, "prior": cfg.prior, "after": cfg.after, "arms": {}}
     for arm in cfg.arms:
         run_dir = _train_arm(cfg, arm)
-        full = arm == "full"
-        result["arms"][arm] = evaluate_pair(run_dir, cfg.episodes, robustness=full, baselines=full)
+        # Every arm's recipient also with its supporter passive: whether that arm's pair assists.
+        only = () if arm == "full" else ("trained dynamics", "passive supporter")
+        result["arms"][arm] = evaluate_pair(run_dir, cfg.episodes, only=only)
         write_atomic(cfg.out / "ablation.json", json.dumps(result, indent=2))  # each arm as soon as it is in
     write_atomic(cfg.out / "ablation.md", format_ablation(result))
+    arms = {arm: cfg.out / "runs" / arm for arm in cfg.arms}
+    plot_runs_together(arms, cfg.out / "ablation_curves.png", f"ablation arms ({cfg.total_steps:,} steps each)")
     return result
 
 
 def format_ablation(result: dict) -> str:
     from biomimic.analysis.assist_eval import table
 
-    lines = [f"# AssistMimic ablation ({result['total_steps']:,} steps per arm)", ""]
+    after = f", after each arm of {result['after']}" if result.get("after") else ""
+    lines = [f"# AssistMimic ablation ({result['total_steps']:,} steps per arm{after})", ""]
     for arm, evaluation in result["arms"].items():
         lines += [f"## {arm}", "", table(evaluation), ""]
     return "\n".join(lines)
