@@ -59,6 +59,8 @@ def test_ablation_arms_train_once_and_the_table_holds_every_condition(tmp_path, 
     assert json.loads((tmp_path / "ab" / "ablation.json").read_text())["arms"].keys() == {"full", "no-prior"}
     assert "no-prior" in (tmp_path / "ab" / "ablation.md").read_text()
     assert (tmp_path / "ab" / "ablation_curves.png").stat().st_size > 10_000  # the arms' learning curves
+    with pytest.raises(ConfigError, match="no evaluation conditions named \\['passive helper'\\]"):
+        evaluate_pair(tmp_path / "ab" / "runs" / "full", 2, only=("passive helper",))
     checkpoint = tmp_path / "ab" / "runs" / "full" / "checkpoints" / "latest.pt"
     stamp = checkpoint.stat().st_mtime_ns
     run_ablation(AblationConfig(**{**vars(cfg), "arms": ("full",)}))

@@ -27,6 +27,7 @@ import torch
 from biomimic.analysis.playback import play
 from biomimic.analysis.policy import load_policy
 from biomimic.bodies.humanoid import JOINT_GROUPS
+from biomimic.errors import ConfigError
 from biomimic.learn.train import load_run_config
 from biomimic.tasks.impairment import ALL, Impairment
 from biomimic.tasks.recipes.assist import ROLES
@@ -138,12 +139,16 @@ def evaluate_pair(
     training. `motion`: other pair clips than the run trained on (a pair file or a folder of
     them: a specialist on every clip a generalist covers)."""
     cfg = load_run_config(Path(run_dir)).task
+    every = conditions(cfg.impairment, robustness, baselines)
+    unknown = [name for name in only if name not in every]
+    if unknown:
+        raise ConfigError(f"no evaluation conditions named {unknown}; conditions: {', '.join(every)}")
     other = {} if motion is None else {"motion": motion}
     rows = {
         name: evaluate_condition(
             Path(run_dir), episodes, seed, checkpoint, start_noise, sample_actions, **other, **overrides
         )
-        for name, overrides in conditions(cfg.impairment, robustness, baselines).items()
+        for name, overrides in every.items()
         if not only or name in only
     }
     return {"run": str(run_dir), "checkpoint": checkpoint, "episodes": episodes, "start_noise_rad": start_noise,
