@@ -28,10 +28,11 @@ from biomimic.motion.seat import (
 from biomimic.tasks import ImitationConfig, make_task
 
 LIBRARY = Path(__file__).parents[2] / "src/biomimic/motion/data/humanoid_cmu"
+SCOOTS = LIBRARY.with_name("humanoid_cmu_scoot")  # 111_11 made to scoot forward first
 
 
 def _unseated(name: str) -> Motion:
-    m = Motion.load(LIBRARY / f"{name}.npz")
+    m = Motion.load((LIBRARY if (LIBRARY / f"{name}.npz").exists() else SCOOTS) / f"{name}.npz")
     return dataclasses.replace(m, metadata={k: v for k, v in m.metadata.items() if k != "seat"})
 
 
@@ -46,7 +47,7 @@ def _seat_contacts(model, data, seat: int) -> dict[str, float]:
     return out
 
 
-@pytest.mark.parametrize("clip", ["111_11", "111_10"])
+@pytest.mark.parametrize("clip", ["111_11", "111_10", *sorted(p.stem for p in SCOOTS.glob("*.npz"))])
 def test_the_inferred_chair_holds_the_seated_frames_and_touches_nothing_else(clip):
     """Over every frame nothing goes into the seat or its back; the pelvis and thighs meet the
     seat's top and the trunk its back (within 1 mm, MuJoCo's own contacts with a 1 mm margin);
@@ -56,7 +57,8 @@ def test_the_inferred_chair_holds_the_seated_frames_and_touches_nothing_else(cli
     body = load_body("humanoid")
     seat = infer_seat(motion, body.model, forward_axis=body.info.forward_axis)
     assert 0.3 < seat.height < 0.5  # a chair scaled to a 1.75 m person
-    assert seat.x_max - seat.x_min < SEAT_DEPTH or seat.width < SEAT_WIDTH  # drawn in for the hands
+    if clip in ("111_11", "111_10"):  # as recorded: a seat drawn in for the hands (a scoot may not need it)
+        assert seat.x_max - seat.x_min < SEAT_DEPTH or seat.width < SEAT_WIDTH
     scene = load_body("humanoid", None, tuple(seat.boxes("seat")))
     data = mujoco.MjData(scene.model)
     parts = {"seat": set(SITTING_BODIES), "seat_back": set(TRUNK_BODIES)}

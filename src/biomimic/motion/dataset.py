@@ -38,7 +38,8 @@ from biomimic.motion.library import write_library
 from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import QualityThresholds
-from biomimic.motion.retarget import RetargetConfig, Retargeter
+from biomimic.motion.retarget import RetargetConfig, Retargeter, map_to_sites
+from biomimic.motion.scoot import seated_scoot
 from biomimic.motion.site_maps import SiteMap, default_map, load_site_map
 
 SOURCE_SUFFIXES = (".npz", ".bvh", ".amc", ".c3d", ".trc", ".pkl", ".mot", ".sto", ".csv")
@@ -86,6 +87,20 @@ class SourceOptions:
     so a treadmill walk becomes the overground walk it stands for; 0: none."""
     belt_axis: str = "x"
     """The walking direction on the treadmill: 'x', '-x', 'y' or '-y' (after the up-axis turn)."""
+    scoot_back: float = 0.0
+    """A seated start moved this many thigh lengths back on its seat, sliding forward to the
+    recorded pose over `scoot_seconds` with the feet planted (`motion/scoot.py`): a get-up that
+    scoots to the seat's edge before rising, made from one that does not; 0: none."""
+    scoot_seconds: float = 1.0
+    """How long the scoot takes, from the first frame; the clip must be seated that long."""
+    scoot_swing_deg: float = 0.0
+    """With a scoot, a hip walk on the way: the pelvis turns about one hip while the other is
+    lifted and swung forward, up to this much yaw (degrees; > 0 the left hip first, < 0 the
+    right); 0: a slide."""
+    scoot_swings: int = 1
+    """The hip walk's turns each way."""
+    scoot_roll_per_yaw: float = 0.6
+    """The hip walk's roll (the swung side lifted) per degree of yaw: above 1, a side-to-side rock."""
     static_trial: str | None = None
     """The subject's static (standing) trial, a point file read like the clips: scale and site
     offsets are fitted on it with the body held at its standing pose, as gait labs calibrate
@@ -227,6 +242,17 @@ class ClipConverter:
         for suffix, markers in sets:
             markers = source_window(markers, opts)
             site_map = site_map_for(markers, self.retargeter.site_names, fmt, opts)
+            if opts.scoot_back:
+                sites = map_to_sites(markers, self.body, site_map)
+                markers = seated_scoot(
+                    sites,
+                    opts.scoot_back,
+                    opts.scoot_seconds,
+                    swing_deg=opts.scoot_swing_deg,
+                    swings=opts.scoot_swings,
+                    roll_per_yaw=opts.scoot_roll_per_yaw,
+                )
+                site_map = None
             motion = self.retargeter.retarget(markers, site_map, name=name + suffix, static=static)
             out.append((name + suffix, motion))
         return out

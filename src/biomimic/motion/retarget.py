@@ -606,7 +606,7 @@ class Retargeter:
         }
         if "trimmed_frames" in sites.metadata:  # source frames kept: the ends not every site was seen in
             metadata["source_frames_kept"] = sites.metadata["trimmed_frames"]
-        for key in ("source_frames", "belt_speed_m_s", "belt_axis"):  # what the source options changed
+        for key in ("source_frames", "belt_speed_m_s", "belt_axis", "scoot"):  # what the source options changed
             if key in markers.metadata:
                 metadata[key] = markers.metadata[key]
         return self.make_motion(qpos, self.site_targets(targets, qpos, calib), metadata)

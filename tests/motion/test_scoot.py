@@ -1,0 +1,140 @@
+"""A seated scoot (`motion/scoot.py`, `--source.scoot-back`): the sitter moved back on its seat at
+the start and slid forward to the recorded pose, the feet planted, the legs' lengths kept."""
+
+from importlib.resources import files
+
+import numpy as np
+import pytest
+
+from biomimic.bodies import load_body
+from biomimic.errors import MotionFormatError
+from biomimic.motion.dataset import DatasetConfig, SourceOptions, retarget_dataset
+from biomimic.motion.markers import MarkerSet
+from biomimic.motion.motion import Motion
+from biomimic.motion.scoot import forward_of, seated_scoot
+from biomimic.motion.synthetic import site_markers, write_trc
+
+BACK, SECONDS = 0.25, 1.0
+
+
+@pytest.fixture(scope="module")
+def humanoid():
+    return load_body("humanoid")
+
+
+@pytest.fixture(scope="module")
+def get_up(humanoid):
+    """CMU 111_11 on the humanoid: seated still for its first 1.5 s, then rising."""
+    return site_markers(humanoid, Motion.load(str(files("biomimic.motion.data") / "humanoid_cmu" / "111_11.npz")))
+
+
+def _at(markers: MarkerSet, site: str) -> np.ndarray:
+    return markers.positions[:, markers.names.index(f"mimic_{site}")]
+
+
+def test_the_body_slides_forward_from_further_back_with_the_feet_planted(get_up):
+    out = seated_scoot(get_up, BACK, SECONDS)
+    frames = int(SECONDS * get_up.fps)
+    thigh = np.mean([np.linalg.norm(_at(get_up, f"hip_{s}")[0] - _at(get_up, f"knee_{s}")[0]) for s in "lr"])
+    shift = _at(out, "pelvis") - _at(get_up, "pelvis")
+    assert shift[0] @ forward_of(get_up) == pytest.approx(-BACK * thigh, abs=1e-9)
+    assert shift[0, 2] == pytest.approx(0.0, abs=1e-12)  # lifted only while sliding
+    assert shift[frames // 2, 2] == pytest.approx(0.05 * thigh, rel=1e-6)
+    steps = np.linalg.norm(np.diff(shift[: frames + 1], axis=0), axis=1)
+    assert steps.max() < 1.6 * BACK * thigh / frames  # smoothstep: at most 1.5 times the mean speed
+    np.testing.assert_array_equal(out.positions[frames:], get_up.positions[frames:])
+    for side in "lr":
+        for site in ("ankle", "toe"):
+            np.testing.assert_array_equal(_at(out, f"{site}_{side}"), _at(get_up, f"{site}_{side}"))
+        for a, b in ((f"hip_{side}", f"knee_{side}"), (f"knee_{side}", f"ankle_{side}")):
+            np.testing.assert_allclose(
+                np.linalg.norm(_at(out, a) - _at(out, b), axis=1),
+                np.linalg.norm(_at(get_up, a) - _at(get_up, b), axis=1),
+                rtol=1e-9,
+            )
+        # the knee still bends forward, and its thigh frame turned with the thigh
+        hip, knee, ankle = _at(out, f"hip_{side}"), _at(out, f"knee_{side}"), _at(out, f"ankle_{side}")
+        assert ((knee - (hip + ankle) / 2) @ forward_of(get_up) > 0).all()
+        h = out.names.index(f"mimic_hip_{side}")
+        was = _at(get_up, f"knee_{side}")[0] - _at(get_up, f"hip_{side}")[0]
+        turned = out.rotations[0, h] @ get_up.rotations[0, h].T @ was
+        now = knee[0] - hip[0]
+        np.testing.assert_allclose(turned / np.linalg.norm(turned), now / np.linalg.norm(now))
+    assert out.metadata["scoot"] == {"back_thigh_lengths": BACK, "seconds": SECONDS, "lift_thigh_lengths": 0.05}
+
+
+def test_a_hip_walk_turns_the_body_about_the_hip_that_stays_down(get_up):
+    """With `swing_deg` the pelvis turns about one hip, the other lifted and swung forward, then
+    the mirror; the feet stay planted and the legs keep their lengths as in a slide."""
+    slide = seated_scoot(get_up, BACK, SECONDS)
+    walk = seated_scoot(get_up, BACK, SECONDS, swing_deg=20.0)
+    frames = int(SECONDS * get_up.fps)
+    phase = np.arange(frames) / frames
+    swing = np.sin(np.pi * phase) * np.sin(2 * np.pi * phase)
+    for t, pivot, swung in ((int(np.argmax(swing)), "r", "l"), (int(np.argmin(swing)), "l", "r")):
+        np.testing.assert_allclose(_at(walk, f"hip_{pivot}")[t], _at(slide, f"hip_{pivot}")[t], atol=1e-12)
+        ahead = (_at(walk, f"hip_{swung}")[t] - _at(slide, f"hip_{swung}")[t]) @ forward_of(get_up)
+        assert ahead > 0.02, (t, ahead)  # swung forward
+        assert _at(walk, f"hip_{swung}")[t, 2] > _at(slide, f"hip_{swung}")[t, 2] + 0.01  # and lifted
+        line = [_at(m, "hip_l")[t] - _at(m, "hip_r")[t] for m in (slide, walk)]
+        yaw = np.degrees(
+            np.arccos(line[0][:2] @ line[1][:2] / np.linalg.norm(line[0][:2]) / np.linalg.norm(line[1][:2]))
+        )
+        assert yaw == pytest.approx(20.0 * abs(swing[t]), rel=0.1)  # the roll turns the line's projection too
+    np.testing.assert_array_equal(walk.positions[frames:], get_up.positions[frames:])
+    for side in "lr":
+        np.testing.assert_array_equal(_at(walk, f"ankle_{side}"), _at(get_up, f"ankle_{side}"))
+        np.testing.assert_allclose(
+            np.linalg.norm(_at(walk, f"hip_{side}") - _at(walk, f"knee_{side}"), axis=1),
+            np.linalg.norm(_at(get_up, f"hip_{side}") - _at(get_up, f"knee_{side}"), axis=1),
+            rtol=1e-9,
+        )
+    assert walk.metadata["scoot"]["swing_deg"] == 20.0
+
+
+@pytest.mark.parametrize(
+    "edit, kwargs, message",
+    [
+        (None, {"back": 0.25, "seconds": 10.0}, "longer than the clip"),
+        (None, {"back": 3.0, "seconds": 1.0}, "stretches a leg straight"),
+        (None, {"back": -0.1, "seconds": 1.0}, "needs back > 0"),
+        (None, {"back": 0.25, "seconds": 1.0, "swings": 0}, "swings >= 1"),
+        ("mimic_knee_r", {"back": 0.25, "seconds": 1.0}, "needs the knee_r site"),
+    ],
+)
+def test_a_scoot_that_cannot_be_made_is_named(get_up, edit, kwargs, message):
+    markers = get_up
+    if edit is not None:
+        keep = [i for i, n in enumerate(get_up.names) if n != edit]
+        markers = MarkerSet(get_up.fps, [get_up.names[i] for i in keep], get_up.positions[:, keep], None, "rise.trc")
+    with pytest.raises(MotionFormatError, match=message):
+        seated_scoot(markers, **kwargs)
+
+
+def test_retargeting_with_a_scoot_moves_the_seated_start_back_and_keeps_the_rise(tmp_path, humanoid, get_up):
+    """Through `biomimic retarget` (`--source.scoot-back`, a hip walk): the same source with and
+    without."""
+    write_trc(MarkerSet(get_up.fps, get_up.names, get_up.positions), tmp_path / "src" / "rise.trc")
+    motions = {}
+    for back in (0.0, BACK):
+        swing = {"scoot_swing_deg": 20.0, "scoot_roll_per_yaw": 1.5} if back else {}
+        opts = SourceOptions(scoot_back=back, scoot_seconds=SECONDS, **swing)
+        cfg = DatasetConfig(body="humanoid", workers=1, source=opts)
+        rows = retarget_dataset(tmp_path / "src", tmp_path / f"out{back}", cfg, progress=False)
+        assert rows[0]["status"] == "done", rows
+        motions[back] = Motion.load(tmp_path / f"out{back}" / "rise.npz")
+    plain, scooted = motions[0.0], motions[BACK]
+    thigh = np.linalg.norm(_at(get_up, "hip_l")[0] - _at(get_up, "knee_l")[0])
+    back = (scooted.qpos[0, :3] - plain.qpos[0, :3]) @ forward_of(get_up)
+    assert back == pytest.approx(-BACK * thigh, abs=0.02)
+    ankles = [humanoid.model.site(f"mimic_ankle_{s}").id for s in "lr"]
+    ids = list(humanoid.mimic_site_ids)
+    rows = [ids.index(a) for a in ankles]
+    np.testing.assert_allclose(scooted.site_pos[0, rows], plain.site_pos[0, rows], atol=0.01)
+    after = int(1.2 * SECONDS * plain.fps)
+    np.testing.assert_allclose(scooted.site_pos[after:], plain.site_pos[after:], atol=0.01)
+    assert scooted.metadata["scoot"] == {
+        "back_thigh_lengths": BACK, "seconds": SECONDS, "lift_thigh_lengths": 0.05, "swing_deg": 20.0, "swings": 1,
+        "roll_per_yaw": 1.5,
+    }  # fmt: skip
+    assert "scoot" not in plain.metadata
