@@ -12,14 +12,27 @@ from biomimic.motion.library import load_motion
 from biomimic.motion.markers import REST_ROTATION, MarkerSet
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import QualityThresholds, foot_heights, hip_flexion, pelvis_tilt
-from biomimic.motion.retarget import RetargetConfig, Retargeter, standing_frame
+from biomimic.motion.retarget import RetargetConfig, Retargeter, joint_centre_sites, standing_frame
 from biomimic.motion.synthetic import site_markers, write_c3d
+
+
+def _segment_frames(body, qpos: np.ndarray, bodies: np.ndarray) -> np.ndarray:
+    """(T, B, 3, 3) world frames of `bodies` at each pose."""
+    data = mujoco.MjData(body.model)
+    out = np.empty((len(qpos), len(bodies), 3, 3))
+    for t, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(body.model, data)
+        out[t] = data.xmat[bodies].reshape(-1, 3, 3)
+    return out
 
 
 def _lab_markers(body, qpos: np.ndarray, fps: float) -> MarkerSet:
     """Markers as a lab places them, fixed in their segments off the body's joint-centre sites: a
-    sacrum marker behind and well above the pelvis site, hip markers ahead of the joint centres,
-    knee and ankle markers on the outside of the joints."""
+    sacrum marker behind and well above the pelvis site, hip markers ahead of the joint centres
+    on the pelvis (as ASIS markers are), knee and ankle markers on the outside of the joints, on
+    the thigh and shank (the femoral epicondyle, the malleolus): each on the segment above its
+    joint."""
     fwd = np.asarray(body.info.forward_axis)
     up = np.array([0.0, 0.0, 1.0])
     out = np.cross(fwd, up)  # to the right
@@ -31,8 +44,11 @@ def _lab_markers(body, qpos: np.ndarray, fps: float) -> MarkerSet:
     }  # fmt: skip
     names = [n for n, _ in body.info.mimic_sites]
     ids = np.array(body.mimic_site_ids)
-    pos, mat = site_poses(body.model, qpos, ids)
-    _, mat0 = site_poses(body.model, body.model.qpos0[None], ids)
+    pos, _ = site_poses(body.model, qpos, ids)
+    own = body.model.site_bodyid[ids]
+    carrier = np.where([n == "mimic_pelvis" for n in names], own, body.model.body_parentid[own])
+    mat = _segment_frames(body, qpos, carrier)
+    mat0 = _segment_frames(body, body.model.qpos0[None], carrier)
     for k, name in enumerate(names):
         if name in offsets:
             pos[:, k] += mat[:, k] @ (mat0[0, k].T @ offsets[name])
@@ -161,3 +177,54 @@ def test_a_source_with_a_rest_pose_sets_the_pelvis_tilt_positions_cannot():
     seen = Retargeter(body).retarget(bvh_like)
     assert np.abs(pelvis_tilt(body.model, seen.qpos, fwd) - 20.0).max() < 3.0
     assert abs(seen.metadata["calibration"]["source_pelvis_tilt_deg"] - 20.0) < 0.5
+
+
+def _sitting_down(body, frames: int) -> np.ndarray:
+    """The humanoid from standing (the first quarter of the frames) to seated: hips and knees
+    bent 90 degrees, the pelvis upright."""
+    q = np.tile(body.model.qpos0, (frames, 1))
+    bend = np.radians(90.0) * np.clip(np.linspace(-0.33, 1.0, frames), 0.0, 1.0)
+    for side in ("l", "r"):
+        q[:, body.model.joint(f"{side}_hip_y").qposadr[0]] = -bend
+        q[:, body.model.joint(f"{side}_knee_y").qposadr[0]] = bend
+    return q
+
+
+def _hip_roll_deg(body, qpos: np.ndarray) -> np.ndarray:
+    names = [n for n, _ in body.info.mimic_sites]
+    pos, _ = site_poses(body.model, qpos, np.array(body.mimic_site_ids))
+    line = pos[:, names.index("mimic_hip_l")] - pos[:, names.index("mimic_hip_r")]
+    return np.degrees(np.arcsin(line[:, 2] / np.linalg.norm(line, axis=1)))
+
+
+def test_hip_markers_fitted_standing_ride_on_the_pelvis_when_seated():
+    """Hip markers off the joint centres by what CMU 111_10's calibration fitted (the left 5 cm
+    ahead, the right 6 cm wide, both a little low: a skeleton's difference), fixed on the pelvis
+    and fitted on a standing frame. Carried by the thighs, the seated thighs turn those offsets
+    into height, and the seated hip line rolls about 5 degrees (111_10: 17); on the pelvis, where
+    a joint centre belongs, it stays level within 2 degrees."""
+    body = load_body("humanoid")
+    qpos = _sitting_down(body, 40)
+    names = [n for n, _ in body.info.mimic_sites]
+    pos, _ = site_poses(body.model, qpos, np.array(body.mimic_site_ids))
+    pelvis = _segment_frames(body, qpos, np.array([body.model.body("pelvis").id]))[:, 0]
+    for name, offset in (("mimic_hip_l", [0.05, 0.03, -0.03]), ("mimic_hip_r", [0.0, -0.06, -0.02])):
+        pos[:, names.index(name)] += pelvis @ np.array(offset)  # x forward, y left at qpos0
+    markers = MarkerSet(30.0, names, pos, None, "pelvis-fixed hip markers")
+    roll = {}
+    for which in ("none", "all", "hips"):
+        cfg = RetargetConfig(calibration_frame=0, joint_centres_on_parent=which, fix_ground=False, fix_skate=False)
+        out = Retargeter(body, cfg).retarget(markers)
+        roll[which] = np.abs(_hip_roll_deg(body, out.qpos[30:])).max()  # the seated frames
+        assert out.metadata["quality"]["site_rmse_m"] < 0.01
+    assert roll["none"] > 3.0 and roll["all"] < 2.0 and roll["hips"] < 2.0
+
+
+def test_joint_centre_sites_name_the_segments_above_their_joints():
+    body = load_body("humanoid")
+    assert joint_centre_sites(body, "hips") == ["mimic_hip_l", "mimic_hip_r"]
+    every = joint_centre_sites(body, "all")
+    assert {"mimic_knee_l", "mimic_ankle_r", "mimic_elbow_l"} <= set(every) and "mimic_pelvis" not in every
+    assert joint_centre_sites(body, "none") == []
+    with pytest.raises(ValueError, match="joint_centres_on_parent"):
+        joint_centre_sites(body, "thighs")

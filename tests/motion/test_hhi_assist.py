@@ -62,7 +62,8 @@ def test_points_keep_time_names_and_the_up_axis(pair_folder):
 def test_a_trial_becomes_a_pair_with_its_placement(pair_folder, tmp_path):
     folder, pair = pair_folder
     out = tmp_path / "out"
-    assert main(["import-hhi-assist", str(folder.parent), "--out", str(out)]) == 0
+    sized = [f"--{role}-body={pair.motions[role].body}" for role in ("supporter", "recipient")]  # their sizes
+    assert main(["import-hhi-assist", str(folder.parent), "--out", str(out), *sized]) == 0
     [row] = json.loads((out / "summary.json").read_text())
     assert row["status"] == "ok" and row["trial"] == "AA-RM__Help_up_01"
     got = PairMotion.load(out / f"{row['trial']}.npz")

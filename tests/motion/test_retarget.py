@@ -54,6 +54,24 @@ def test_round_trip_of_the_bundled_walk_from_positions_only(name, tmp_path):
     assert q["max_penetration_m"] < 0.005 and q["foot_skate_m_s"] < 0.1
 
 
+def test_the_humanoids_feet_are_put_on_the_floor_and_pinned():
+    """The humanoid's feet (`r_ankle`, `r_toe`, ...) are feet to the ground and skate fixes: the
+    bundled CMU walk, retargeted before they were, has its feet up to 2 cm into the floor; from
+    its own sites again, no foot is below the floor, and the quality report measures skating."""
+    from biomimic.motion.library import load_motion
+    from biomimic.motion.quality import foot_heights, has_feet
+
+    body = load_body("humanoid")
+    assert has_feet(body)
+    walk = load_motion("walk", "humanoid")  # CMU 02_02
+    assert foot_heights(body.model, walk.qpos).min() < -0.01
+    out = Retargeter(body).retarget(site_markers(body, walk, with_rotations=False))
+    q = out.metadata["quality"]
+    assert foot_heights(body.model, out.qpos).min() > -0.002
+    assert q["max_penetration_m"] < 0.002 and q["ground_shift_m"] > 0.01
+    assert q["foot_skate_samples"] > 0 and q["foot_skate_m_s"] < 0.05
+
+
 def test_calibration_recovers_a_subject_scale():
     body = load_body("legs22")
     motion = random_motion(body, seconds=0.5, seed=1)
@@ -136,7 +154,7 @@ def test_bad_site_maps_are_named():
 
 
 def test_ablation_shows_what_limits_and_couplings_buy(tmp_path):
-    result = run_ablation(AblationConfig(body="legs22", clips=1, seconds=1.0, out=tmp_path / "a.json"))
+    result = run_ablation(AblationConfig(body="legs22", clips=2, seconds=1.0, out=tmp_path / "a.json"))
     full, none = result["mean"]["limits+equality"], result["mean"]["neither"]
     assert full["joint_limit_violation_rate"] == 0.0
     assert none["joint_limit_violation_rate"] > 0.0

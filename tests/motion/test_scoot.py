@@ -96,7 +96,7 @@ def test_a_hip_walk_turns_the_body_about_the_hip_that_stays_down(get_up):
     "edit, kwargs, message",
     [
         (None, {"back": 0.25, "seconds": 10.0}, "longer than the clip"),
-        (None, {"back": 3.0, "seconds": 1.0}, "stretches a leg straight"),
+        (None, {"back": 3.0, "seconds": 1.0}, r"[lr] leg: a seated scoot stretches a leg straight"),
         (None, {"back": -0.1, "seconds": 1.0}, "needs back > 0"),
         (None, {"back": 0.25, "seconds": 1.0, "swings": 0}, "swings >= 1"),
         ("mimic_knee_r", {"back": 0.25, "seconds": 1.0}, "needs the knee_r site"),

@@ -20,19 +20,27 @@ from biomimic.motion.signals import true_runs
 
 GRAVITY = 9.81
 
+# Each foot's body-name prefixes, right then left: the myo models' and BioMimic's humanoid's.
 FOOT_BODIES = {"right": ("calcn_r", "toes_r", "talus_r"), "left": ("calcn_l", "toes_l", "talus_l")}
+HUMANOID_FEET = {"right": ("r_ankle", "r_toe"), "left": ("l_ankle", "l_toe")}
+
+
+def foot_bodies(model: mujoco.MjModel) -> dict[str, tuple[str, ...]]:
+    """The model's feet (`FOOT_BODIES` or `HUMANOID_FEET`, whichever it has); {} without feet."""
+    for feet in (FOOT_BODIES, HUMANOID_FEET):
+        if all(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, names[0]) >= 0 for names in feet.values()):
+            return feet
+    return {}
 
 
 def has_feet(body) -> bool:
-    """A free-root body with the myo models' foot bodies: one that stands on the floor."""
-    return body.free_root and all(
-        mujoco.mj_name2id(body.model, mujoco.mjtObj.mjOBJ_BODY, names[0]) >= 0 for names in FOOT_BODIES.values()
-    )
+    """A free-root body with feet: one that stands on the floor (and whose retargeting pins them)."""
+    return body.free_root and bool(foot_bodies(body.model))
 
 
 def foot_heights(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
     """(T, 2: right, left) height of each foot's lowest point above z = 0, per pose."""
-    feet = [collision_geoms(model, prefixes) for prefixes in FOOT_BODIES.values()]
+    feet = [collision_geoms(model, prefixes) for prefixes in foot_bodies(model).values()]
     data = mujoco.MjData(model)
     heights = np.empty((qpos.shape[0], 2))
     for t in range(qpos.shape[0]):
@@ -57,7 +65,7 @@ def sole_markers(model: mujoco.MjModel, forward_axis: np.ndarray) -> dict[str, l
     mujoco.mj_kinematics(model, data)
     fwd = np.asarray(forward_axis, dtype=np.float64)
     markers = {}
-    for side, prefixes in FOOT_BODIES.items():
+    for side, prefixes in foot_bodies(model).items():
         points, owners = [], []
         for g in collision_geoms(model, prefixes):
             pts = sole_samples(model, data, g)

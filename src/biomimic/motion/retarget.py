@@ -12,15 +12,15 @@ foot goes through it. The result is a `Motion` at the control rate with a qualit
 
 from __future__ import annotations
 
-import copy
 from dataclasses import asdict, dataclass
+from typing import Literal
 
 import mink
 import mujoco
 import numpy as np
 
 from biomimic.bodies.registry import independent_joints
-from biomimic.bodies.scene import Body
+from biomimic.bodies.scene import Body, build_spec, compile_spec
 from biomimic.errors import MotionFormatError
 from biomimic.motion.kinematics import SCALAR_JOINTS, JointCouplings, self_collision_pairs, site_poses
 from biomimic.motion.markers import REST_ROTATION, MarkerSet
@@ -74,6 +74,12 @@ class RetargetConfig:
     """Stop a frame when the largest joint step is below this (rad or m)."""
     fit_scale: bool = True
     fit_offsets: bool = True
+    joint_centres_on_parent: Literal["all", "hips", "none"] = "all"
+    """Which joint-centre sites' markers ride on the segment above their joint ('hips': only the
+    hips'; 'none': each on its site's own segment): a marker at a joint centre (a BVH joint, a hip
+    centre computed from pelvis markers) is a point of that segment, so its fitted offset must
+    turn with it. Carried by the thigh instead, a hip offset fitted with the hips flexed turns
+    with a seated thigh into height, and the seated pelvis rolls (CMU 111_10)."""
     calibration_frame: int | None = None
     """Frame (at the output rate) the per-site offsets are fitted on; None: the clip's most
     standing-like fully observed frame (legs straightest and most vertical), so a clip that
@@ -109,7 +115,7 @@ STANDING_POSTURE_COST = 1.0
 @dataclass
 class Calibration:
     scale: float
-    position_offsets: np.ndarray  # (S, 3) marker minus site, in each site's frame
+    position_offsets: np.ndarray  # (S, 3) marker minus site, in the frame of the segment the marker rides on
     rotation_offsets: np.ndarray | None  # (S, 3, 3)
     frame: int | None = None  # the clip's calibration frame; None: a static trial
     level_pelvis: bool = False
@@ -222,6 +228,54 @@ def self_collision_limits(ik_model: mujoco.MjModel) -> list[mink.CollisionAvoida
     ]
 
 
+JOINT_CENTRE_TOLERANCE_M = 2e-3
+
+
+def joint_centre_sites(body: Body, which: str) -> list[str]:
+    """The mimic sites whose markers ride on the parent segment (`RetargetConfig.joint_centres_on_parent`):
+    sites at a joint of their body (within 2 mm), below the root; 'hips': of those, the hips."""
+    if which not in ("hips", "all", "none"):
+        raise ValueError(f"joint_centres_on_parent must be 'hips', 'all' or 'none', got {which!r}")
+    m, out = body.model, []
+    for (name, _), sid in zip(body.info.mimic_sites, body.mimic_site_ids, strict=True):
+        b = int(m.site_bodyid[sid])
+        j = int(m.body_jntadr[b])
+        below_root = j >= 0 and int(m.body_parentid[b]) != 0 and int(m.jnt_type[j]) != mujoco.mjtJoint.mjJNT_FREE
+        if below_root and np.linalg.norm(m.site_pos[sid] - m.jnt_pos[j]) < JOINT_CENTRE_TOLERANCE_M:
+            out.append(name)
+    if which == "hips":
+        out = [n for n in out if n.removeprefix("mimic_").startswith("hip")]
+    return out if which != "none" else []
+
+
+def add_parent_markers(spec: mujoco.MjSpec, body: Body, names: list[str]) -> dict[str, str]:
+    """A marker site (`ik_marker_<site>`) on the parent body of each named site, where the site
+    is and turned as it is at the model's rest pose; {site: marker}."""
+    m, out = body.model, {}
+    for name in names:
+        sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, name)
+        b = int(m.site_bodyid[sid])
+        pos, quat = np.empty(3), np.empty(4)
+        mujoco.mju_rotVecQuat(pos, m.site_pos[sid], m.body_quat[b])
+        mujoco.mju_mulQuat(quat, m.body_quat[b], m.site_quat[sid])
+        marker = f"ik_marker_{name}"
+        parent = spec.body(m.body(int(m.body_parentid[b])).name)
+        parent.add_site(name=marker, pos=(pos + m.body_pos[b]).tolist(), quat=quat.tolist(), size=[0.005, 0, 0])
+        out[name] = marker
+    return out
+
+
+@dataclass
+class FrameTasks:
+    """The IK's site tasks for one set of targets: `position[k]` tracks target k's point (and,
+    for a site tracked at itself, its orientation); `orientation` (k, task) turns the sites whose
+    markers ride on the parent segment; `markers`, those markers' position tasks (k)."""
+
+    position: list[mink.FrameTask]
+    orientation: list[tuple[int, mink.FrameTask]]
+    markers: list[int]
+
+
 class Retargeter:
     """IK for one body; reusable across clips (the model and tasks are built once)."""
 
@@ -231,12 +285,16 @@ class Retargeter:
         self.thresholds = thresholds or QualityThresholds()
         self.model = body.model
         self.has_feet = has_feet(body)
+        self.site_names = [n for n, _ in body.info.mimic_sites]
+        self.site_ids = body.mimic_site_ids
+        spec = build_spec(body.name)
+        self._marker_of = add_parent_markers(spec, body, joint_centre_sites(body, self.cfg.joint_centres_on_parent))
         # Bodies with feet get heel/toe sites on the soles, the contact points the skate fix pins.
         if self.has_feet:
-            ik_model, soles = sole_site_model(body)
+            ik_model, soles = sole_site_model(body, spec)
             self.sole_sites = [n for names in soles.values() for n in names]
         else:
-            ik_model, self.sole_sites = copy.deepcopy(body.model), []
+            ik_model, self.sole_sites = compile_spec(spec), []
         # Coupled joints are set by their couplings; their declared ranges are not limits for IK.
         dependent = sorted(set(range(ik_model.njnt)) - set(independent_joints(ik_model)))
         ik_model.jnt_limited[dependent] = 0
@@ -245,8 +303,6 @@ class Retargeter:
         self._limited_adr = ik_model.jnt_qposadr[limited]
         self._limited_lo, self._limited_hi = ik_model.jnt_range[limited, 0], ik_model.jnt_range[limited, 1]
         self.configuration = mink.Configuration(ik_model)
-        self.site_names = [n for n, _ in body.info.mimic_sites]
-        self.site_ids = body.mimic_site_ids
         self.limits = [mink.ConfigurationLimit(ik_model)] if self.cfg.joint_limits else []
         if self.cfg.avoid_self_collision:
             self.limits += self_collision_limits(ik_model)
@@ -256,7 +312,10 @@ class Retargeter:
             else None
         )
         self.couplings = JointCouplings(ik_model)
-        self._ik_site_ids = [mujoco.mj_name2id(ik_model, mujoco.mjtObj.mjOBJ_SITE, n) for n in self.site_names]
+        # Where each site's marker is placed and tracked (itself, or its parent-segment marker).
+        self._ik_site_ids = [
+            mujoco.mj_name2id(ik_model, mujoco.mjtObj.mjOBJ_SITE, self._marker_of.get(n, n)) for n in self.site_names
+        ]
         self._site_pos0 = ik_model.site_pos.copy()
         self._site_quat0 = ik_model.site_quat.copy()
         self.posture = mink.PostureTask(ik_model, cost=self.cfg.posture_cost)
@@ -267,30 +326,39 @@ class Retargeter:
         self.forward_axis = np.asarray(body.info.forward_axis, dtype=np.float64)
 
     # --- IK ------------------------------------------------------------------------------
-    def _frame_tasks(self, names: list[str], weights: np.ndarray, with_rotation: bool) -> list[mink.FrameTask]:
-        """One task per target; orientation only for the body's own sites (sole pins are points)."""
+    def _frame_tasks(self, names: list[str], weights: np.ndarray, with_rotation: bool) -> FrameTasks:
+        """One position task per target, at its marker; orientation only for the body's own
+        sites (sole pins are points), on the site itself where its marker rides on the parent."""
         ori = self.cfg.orientation_cost if with_rotation else 0.0
-        return [
-            mink.FrameTask(
-                n,
-                "site",
-                position_cost=self.cfg.position_cost * w,
-                orientation_cost=ori if n in self.site_names else 0.0,
-            )
-            for n, w in zip(names, weights, strict=True)
-        ]
+        position, orientation, markers = [], [], []
+        for k, (n, w) in enumerate(zip(names, weights, strict=True)):
+            marker = self._marker_of.get(n, n)
+            own = ori if n in self.site_names and marker == n else 0.0
+            cost = self.cfg.position_cost * w
+            position.append(mink.FrameTask(marker, "site", position_cost=cost, orientation_cost=own))
+            if marker != n:
+                markers.append(k)
+                if ori:
+                    orientation.append((k, mink.FrameTask(n, "site", position_cost=0.0, orientation_cost=ori)))
+        return FrameTasks(position, orientation, markers)
 
-    def _solve_frame(self, tasks, pos, rot, iterations: int, smooth: bool, priors: tuple = ()) -> None:
-        for k, task in enumerate(tasks):
+    def _solve_frame(self, tasks: FrameTasks, pos, rot, iterations: int, smooth: bool, priors: tuple = ()) -> None:
+        for k, task in enumerate(tasks.position):
             R = mink.SO3.from_matrix(rot[k]) if rot is not None else mink.SO3.identity()
             task.set_target(mink.SE3.from_rotation_and_translation(R, pos[k]))
-        active = list(tasks) + [self.posture, *priors]
+        for k, task in tasks.orientation:
+            task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot[k]), pos[k]))
+        active = tasks.position + [t for _, t in tasks.orientation] + [self.posture, *priors]
         if smooth:
             active.append(self.damping)
         if self.equality is not None:
             active.append(self.equality)
         q = self.configuration.q
         for _ in range(iterations):
+            for k in tasks.markers:  # a point: its target turned as it is, so the error is a pure translation
+                task = tasks.position[k]
+                R = self.configuration.get_transform_frame_to_world(task.frame_name, "site").rotation()
+                task.set_target(mink.SE3.from_rotation_and_translation(R, pos[k]))
             v = mink.solve_ik(self.configuration, active, 1.0, "daqp", damping=1e-4, limits=self.limits)
             q_new = q.copy()
             mujoco.mj_integratePos(self.ik_model, q_new, v, 1.0)
@@ -314,8 +382,8 @@ class Retargeter:
         q = self.ik_model.qpos0.copy()
         if not self.body.free_root:
             return q
-        data = mujoco.MjData(self.ik_model)
-        mujoco.mj_kinematics(self.ik_model, data)
+        data = mujoco.MjData(self.model)  # the body's own sites (`site_ids` index the body's model, not the IK's)
+        mujoco.mj_kinematics(self.model, data)
         for left, right in (("mimic_hip_l", "mimic_hip_r"), ("mimic_shoulder_l", "mimic_shoulder_r")):
             if left in names and right in names and left in self.site_names:
                 src = pos[names.index(left)] - pos[names.index(right)]
@@ -359,7 +427,7 @@ class Retargeter:
                     self.configuration.update(init[t])
                 iters, smooth = self.cfg.iterations, True
             if weights.ndim == 2:
-                for task, w in zip(tasks, weights[t], strict=True):
+                for task, w in zip(tasks.position, weights[t], strict=True):
                     task.set_position_cost(self.cfg.position_cost * w)
             rot = targets.rotations[t] if with_rot else None
             self._solve_frame(tasks, targets.positions[t], rot, iters, smooth)
@@ -431,7 +499,8 @@ class Retargeter:
                     q = self._calibration_pose(names, source_pos, H, standing)
             ids = [self.site_ids[self.site_names.index(n)] for n in names]
             pos, mat = site_poses(self.model, q[None], np.array(ids))
-            offsets = np.einsum("sji,sj->si", mat[0], source_pos - pos[0])  # world -> each site's frame
+            carrier = self._carrier_frames(names, q[None])[0]
+            offsets = np.einsum("sji,sj->si", carrier, source_pos - pos[0])  # world -> each marker's frame
             if source_rot is not None and targets.metadata.get("frame") != SITE_FRAMES:
                 # Source segment frames differ from the body's site frames by a fixed rotation.
                 rot_offsets = np.swapaxes(source_rot, -1, -2) @ mat[0]
@@ -480,9 +549,14 @@ class Retargeter:
         self._solve_frame(tasks, pos, None, self.cfg.calibration_iterations, False, tuple(priors))
         return self.configuration.q.copy()
 
+    def _carrier_frames(self, names: list[str], qpos: np.ndarray) -> np.ndarray:
+        """(T, S, 3, 3) frames of the segments each named site's marker rides on (its offset's frame)."""
+        ids = np.array([self._ik_site_ids[self.site_names.index(n)] for n in names])
+        return site_poses(self.ik_model, qpos, ids)[1]
+
     def _place_markers(self, names: list[str], offsets: np.ndarray) -> None:
         """Move the IK model's sites named by `names` to where the markers sit on their segments
-        (`offsets` in each site's frame), as a lab places model markers when it scales a model;
+        (`offsets` in each marker's frame), as a lab places model markers when it scales a model;
         IK then tracks the markers with them, and the body's own sites follow the segments."""
         for name, offset in zip(names, offsets, strict=True):
             k = self._ik_site_ids[self.site_names.index(name)]
@@ -496,8 +570,7 @@ class Retargeter:
         the segment, turned with the segment (what the quality report measures against)."""
         if not calibration.position_offsets.any():
             return targets
-        ids = np.array([self.site_ids[self.site_names.index(n)] for n in targets.names])
-        _, mat = site_poses(self.model, qpos, ids)
+        mat = self._carrier_frames(targets.names, qpos)
         pos = targets.positions - np.einsum("tsij,sj->tsi", mat, calibration.position_offsets)
         return MarkerSet(targets.fps, targets.names, pos, targets.rotations, targets.source, targets.metadata)
 

@@ -129,7 +129,10 @@ def seated_scoot(
         h, k, a = hips[side], knees[side], ankles[side]
         thigh = np.linalg.norm(old[:, h] - old[:, k], axis=-1)
         shank = np.linalg.norm(old[:, k] - old[:, a], axis=-1)
-        pos[:frames, k] = two_link_knee(pos[:frames, h], pos[:frames, a], thigh, shank, old[:, k] - old[:, h])
+        try:
+            pos[:frames, k] = two_link_knee(pos[:frames, h], pos[:frames, a], thigh, shank, old[:, k] - old[:, h])
+        except MotionFormatError as error:
+            raise MotionFormatError(f"{markers.source or 'markers'}, {side} leg: {error}") from None
         if rot is not None:  # a hip site carries the thigh's orientation, a knee site the shank's
             for joint, child in ((h, k), (k, a)):
                 for t in range(frames):  # per frame: a 3x3 each, no batched form of minimal_rotation

@@ -16,12 +16,13 @@ import numpy as np
 from biomimic.bodies import build_spec, compile_spec
 from biomimic.bodies.registry import independent_joints
 from biomimic.motion.kinematics import apply_joint_equalities, collision_geoms, sole_samples
-from biomimic.motion.quality import FOOT_BODIES, sole_markers
+from biomimic.motion.quality import foot_bodies, sole_markers
 
 
-def ik_model(body) -> tuple[mujoco.MjModel, dict[str, tuple[str, ...]]]:
-    """The body's scene with heel and toe marker sites on each sole, for the contact tasks."""
-    spec = build_spec(body.name)
+def ik_model(body, spec: mujoco.MjSpec | None = None) -> tuple[mujoco.MjModel, dict[str, tuple[str, ...]]]:
+    """The body's scene (or `spec`, a scene of it) with heel and toe marker sites on each sole,
+    for the contact tasks."""
+    spec = build_spec(body.name) if spec is None else spec
     sites = {}
     for side, markers in sole_markers(body.model, body.info.forward_axis).items():
         names = []
@@ -257,7 +258,7 @@ def solve_stance_ik(
     frames are then solved again all at once with that weight on every coordinate's second
     difference (see `refine_trajectory`), the pins as the first pass set them. A swinging
     foot's lowest point is held `CLEARANCE` above the floor, `swing_lift` more at mid-swing."""
-    feet = [collision_geoms(model, prefixes) for prefixes in FOOT_BODIES.values()]
+    feet = [collision_geoms(model, prefixes) for prefixes in foot_bodies(model).values()]
     sites = {side: names[: 1 + variant.toe_points] for side, names in sites.items()}
     ik = StanceIK(model, sites, feet, variant.floor_when_pinned)
     frac = _stance_fraction(stance)
