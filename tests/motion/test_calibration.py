@@ -201,7 +201,7 @@ def test_hip_markers_fitted_standing_ride_on_the_pelvis_when_seated():
     """Hip markers off the joint centres by what CMU 111_10's calibration fitted (the left 5 cm
     ahead, the right 6 cm wide, both a little low: a skeleton's difference), fixed on the pelvis
     and fitted on a standing frame. Carried by the thighs, the seated thighs turn those offsets
-    into height, and the seated hip line rolls about 5 degrees (111_10: 17); on the pelvis, where
+    into height, and the seated hip line rolls about 5 degrees (111_10's: 13 at most); on the pelvis, where
     a joint centre belongs, it stays level within 2 degrees."""
     body = load_body("humanoid")
     qpos = _sitting_down(body, 40)

@@ -120,7 +120,7 @@ def contact_quality(
     for t in range(qpos.shape[0]):
         data.qpos[:] = qpos[t]
         mujoco.mj_kinematics(model, data)
-        for f, side in enumerate(FOOT_BODIES):
+        for f, side in enumerate(markers):  # right, left
             for k, (b, local) in enumerate(markers[side]):
                 marker_pos[t, f, k] = data.xpos[b] + data.xmat[b].reshape(3, 3) @ local
     slide_max = 0.0
@@ -218,7 +218,7 @@ def foot_skate(
     for t, q in enumerate(qpos):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        for f, side in enumerate(FOOT_BODIES):
+        for f, side in enumerate(markers):  # right, left
             for k, (b, local) in enumerate(markers[side]):
                 pts[t, f, k] = data.xpos[b] + data.xmat[b].reshape(3, 3) @ local
     speed = (np.linalg.norm(np.diff(pts[..., :2], axis=0), axis=-1) * fps).min(axis=-1)  # (T-1, 2)

@@ -236,6 +236,8 @@ def joint_centre_sites(body: Body, which: str) -> list[str]:
     sites at a joint of their body (within 2 mm), below the root; 'hips': of those, the hips."""
     if which not in ("hips", "all", "none"):
         raise ValueError(f"joint_centres_on_parent must be 'hips', 'all' or 'none', got {which!r}")
+    if which == "none":
+        return []
     m, out = body.model, []
     for (name, _), sid in zip(body.info.mimic_sites, body.mimic_site_ids, strict=True):
         b = int(m.site_bodyid[sid])
@@ -245,7 +247,7 @@ def joint_centre_sites(body: Body, which: str) -> list[str]:
             out.append(name)
     if which == "hips":
         out = [n for n in out if n.removeprefix("mimic_").startswith("hip")]
-    return out if which != "none" else []
+    return out
 
 
 def add_parent_markers(spec: mujoco.MjSpec, body: Body, names: list[str]) -> dict[str, str]:
