@@ -372,7 +372,8 @@ class AddSeat:
     path: tyro.conf.Positional[Path]
     out: Path | None = None
     backrest: bool = True
-    """A chair's back behind the seat, where the trunk is furthest back (off: a stool or a box)."""
+    """A chair's back behind the seat, where the trunk is furthest back (and the head, where it
+    reaches below the back's top; off: a stool or a box)."""
 
     def execute(self) -> None:
         import dataclasses as dc

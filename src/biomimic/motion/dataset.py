@@ -39,7 +39,7 @@ from biomimic.motion.markers import MarkerSet
 from biomimic.motion.motion import Motion
 from biomimic.motion.quality import QualityThresholds
 from biomimic.motion.retarget import RetargetConfig, Retargeter, map_to_sites
-from biomimic.motion.scoot import seated_scoot
+from biomimic.motion.scoot import seated_recline, seated_scoot
 from biomimic.motion.site_maps import SiteMap, default_map, load_site_map
 
 SOURCE_SUFFIXES = (".npz", ".bvh", ".amc", ".c3d", ".trc", ".pkl", ".mot", ".sto", ".csv")
@@ -101,6 +101,12 @@ class SourceOptions:
     """The hip walk's turns each way."""
     scoot_roll_per_yaw: float = 0.6
     """The hip walk's roll (the swung side lifted) per degree of yaw: above 1, a side-to-side rock."""
+    recline_deg: float = 0.0
+    """A seated start reclined this much further back against the chair's back (degrees, about the
+    hip line), the trunk coming up to the recorded pose over `recline_seconds` (`motion/scoot.py`);
+    after a scoot when both are given; 0: none."""
+    recline_seconds: float = 1.0
+    """How long the trunk takes to come up, from the first frame; the clip must be seated that long."""
     static_trial: str | None = None
     """The subject's static (standing) trial, a point file read like the clips: scale and site
     offsets are fitted on it with the body held at its standing pose, as gait labs calibrate
@@ -242,17 +248,19 @@ class ClipConverter:
         for suffix, markers in sets:
             markers = source_window(markers, opts)
             site_map = site_map_for(markers, self.retargeter.site_names, fmt, opts)
+            if opts.scoot_back or opts.recline_deg:
+                markers, site_map = map_to_sites(markers, self.body, site_map), None
             if opts.scoot_back:
-                sites = map_to_sites(markers, self.body, site_map)
                 markers = seated_scoot(
-                    sites,
+                    markers,
                     opts.scoot_back,
                     opts.scoot_seconds,
                     swing_deg=opts.scoot_swing_deg,
                     swings=opts.scoot_swings,
                     roll_per_yaw=opts.scoot_roll_per_yaw,
                 )
-                site_map = None
+            if opts.recline_deg:
+                markers = seated_recline(markers, opts.recline_deg, opts.recline_seconds)
             motion = self.retargeter.retarget(markers, site_map, name=name + suffix, static=static)
             out.append((name + suffix, motion))
         return out

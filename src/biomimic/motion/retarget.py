@@ -681,7 +681,8 @@ class Retargeter:
         }
         if "trimmed_frames" in sites.metadata:  # source frames kept: the ends not every site was seen in
             metadata["source_frames_kept"] = sites.metadata["trimmed_frames"]
-        for key in ("source_frames", "belt_speed_m_s", "belt_axis", "scoot"):  # what the source options changed
+        changed_by_source_options = ("source_frames", "belt_speed_m_s", "belt_axis", "scoot", "recline")
+        for key in changed_by_source_options:
             if key in markers.metadata:
                 metadata[key] = markers.metadata[key]
         return self.make_motion(qpos, self.site_targets(targets, qpos, calib), metadata)

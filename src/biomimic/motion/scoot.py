@@ -1,4 +1,4 @@
-"""A seated start that scoots forward on its seat before rising, made from one that does not.
+"""Seated starts a recorded get-up lacks, made from it: a scoot forward on the seat, a deeper recline.
 
 People rising from a chair often first move the pelvis forward to the seat's front edge; CMU's
 111_10 does, 11 cm in its first second, rocking from one buttock to the other (its hip line,
@@ -9,7 +9,10 @@ planted: every site above the legs moves rigidly (a slide, and optionally a hip 
 about the loaded hip, the other side lifted: mostly yaw, or mostly roll for a rock), each knee
 is placed again by two-link inverse kinematics with the thigh and shank lengths of its frame
 (the knee kept on the side it bent to) and the thigh and shank orientations turned with them.
-It works on points named by a body's mimic sites, so every source format gets it alike."""
+`seated_recline` starts a get-up further reclined against the chair's back (111_10 starts with
+its pelvis tilted 38 degrees back, CMU's other get-ups 15-24) and brings the trunk up to the
+recorded pose. Both work on points named by a body's mimic sites, so every source format gets
+them alike."""
 
 from __future__ import annotations
 
@@ -31,6 +34,17 @@ def _name(markers: MarkerSet, joint: str, side: str) -> int:
         f"{markers.source or 'markers'}: a seated scoot needs the {joint}_{side} site (hips, knees and ankles "
         f"move the legs); the points are {', '.join(markers.names[:12])}"
     )
+
+
+def _frames_of(markers: MarkerSet, seconds: float, what: str) -> int:
+    """The frames a change of the first `seconds` spans, which must leave the clip's end as recorded."""
+    frames = int(round(seconds * markers.fps))
+    if frames >= markers.num_frames:
+        raise MotionFormatError(
+            f"{markers.source or 'markers'}: a {seconds:g} s {what} is longer than the clip "
+            f"({markers.num_frames / markers.fps:.2f} s)"
+        )
+    return frames
 
 
 def forward_of(markers: MarkerSet) -> np.ndarray:
@@ -96,12 +110,7 @@ def seated_scoot(
             f"a seated scoot needs back > 0, seconds > 0, lift >= 0 and swings >= 1; "
             f"got {back}, {seconds}, {lift}, {swings}"
         )
-    frames = int(round(seconds * markers.fps))
-    if frames >= markers.num_frames:
-        raise MotionFormatError(
-            f"{markers.source or 'markers'}: a {seconds:g} s scoot is longer than the clip "
-            f"({markers.num_frames / markers.fps:.2f} s)"
-        )
+    frames = _frames_of(markers, seconds, "scoot")
     hips = {s: _name(markers, "hip", s) for s in SIDES}
     knees = {s: _name(markers, "knee", s) for s in SIDES}
     ankles = {s: _name(markers, "ankle", s) for s in SIDES}
@@ -143,4 +152,32 @@ def seated_scoot(
     if swing_deg:
         scoot |= {"swing_deg": swing_deg, "swings": swings, "roll_per_yaw": roll_per_yaw}
     meta = dict(markers.metadata, scoot=scoot)
+    return MarkerSet(markers.fps, list(markers.names), pos, rot, markers.source, meta)
+
+
+def seated_recline(markers: MarkerSet, degrees: float, seconds: float) -> MarkerSet:
+    """`markers` with everything above the thighs turned `degrees` further back about the hip
+    line at the first frame (the pelvis and trunk reclined against the chair's back, the arms
+    and head with them), coming up to the recorded pose over the first `seconds`; the legs are
+    unchanged (the hip sites lie on the turning axis). The clip must be seated that long."""
+    if degrees <= 0 or degrees >= 60 or seconds <= 0:
+        raise MotionFormatError(f"a seated recline needs 0 < degrees < 60 and seconds > 0; got {degrees}, {seconds}")
+    frames = _frames_of(markers, seconds, "recline")
+    hips = {s: _name(markers, "hip", s) for s in SIDES}
+    legs = {_name(markers, joint, s) for joint in ("knee", "ankle") for s in SIDES}
+    legs |= {i for i, name in enumerate(markers.names) if name in {f"mimic_toe_{s}" for s in SIDES}}
+    moved = [i for i in range(len(markers.names)) if i not in legs and i not in hips.values()]
+    pos = markers.positions.copy()
+    rot = None if markers.rotations is None else markers.rotations.copy()
+    left, right = pos[:frames, hips["l"]], pos[:frames, hips["r"]]
+    pivot = 0.5 * (left + right)
+    phase = np.arange(frames) / frames
+    angles = -np.radians(degrees) * (1.0 - smoothstep(phase))  # about the hip line (to the left): back
+    for t in range(frames):  # one axis per frame: the hip line turns with the sitter
+        axis = (left[t] - right[t]) / np.linalg.norm(left[t] - right[t])
+        turn = axis_rotations(axis, angles[t : t + 1])[0]
+        pos[t, moved] = pivot[t] + (pos[t, moved] - pivot[t]) @ turn.T
+        if rot is not None:
+            rot[t, moved] = turn @ rot[t, moved]
+    meta = dict(markers.metadata, recline={"degrees": degrees, "seconds": seconds})
     return MarkerSet(markers.fps, list(markers.names), pos, rot, markers.source, meta)

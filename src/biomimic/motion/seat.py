@@ -27,6 +27,7 @@ SEATED_FRACTION = 0.7  # a frame is seated while the pelvis is below this share 
 SEAT_CLEARANCE = 0.01  # m left between a drawn-in side and the limb that drew it in
 MIN_SEAT_SIZE = 0.25  # m: a narrower seat than this leaves no room for pelvis and thighs
 TRUNK_BODIES = ("pelvis", "spine1", "spine2", "spine3", "l_collar", "r_collar")  # what leans on a chair back
+HEAD_BODIES = ("neck", "head")  # lean on a high back too, where they reach below its top (a reclined sitter)
 BACKREST_HEIGHT = 0.6  # m above the seat top: a high back, to the shoulders of a seated adult
 BACKREST_THICKNESS = 0.05  # m
 
@@ -154,6 +155,7 @@ def infer_seat(
     if back is None:
         return seat
     axis, sign, face = back
+    face = _behind_head(model, data, poses, axis, sign, face, top + BACKREST_HEIGHT)
     lo, hi = np.array([sides[0], sides[2], top]), np.array([sides[1], sides[3], top + BACKREST_HEIGHT])
     lo[axis], hi[axis] = sorted((face, face + sign * BACKREST_THICKNESS))
     return dataclasses.replace(seat, back=(tuple(map(float, lo)), tuple(map(float, hi))))
@@ -188,6 +190,19 @@ def _back_face(model, data, poses: np.ndarray, forward_axis) -> tuple[int, float
     sign = -float(np.sign(heading[axis]))
     face = max(float((sign * pos[:, axis] + half[:, axis]).max()) for pos, half in rear) * sign
     return axis, sign, face
+
+
+def _behind_head(model, data, poses: np.ndarray, axis: int, sign: float, face: float, top: float) -> float:
+    """`face` moved back past the neck and head where, in any of `poses`, they reach below `top`
+    (the backrest's) behind it: a backrest placed by the trunk alone goes into the head of a
+    sitter reclined further than it sits upright."""
+    geoms = np.flatnonzero(np.isin(model.geom_bodyid, [model.body(b).id for b in HEAD_BODIES]))
+    for _ in _posed(model, data, poses):
+        low = geoms[lowest_points(model, data, geoms) < top]
+        if len(low):
+            rear = sign * data.geom_xpos[low, axis] + horizontal_half_extents(model, data, low)[:, axis]
+            face = sign * max(sign * face, float(rear.max()))
+    return face
 
 
 def _seat_top(model, data, poses: np.ndarray, geoms: np.ndarray, sides: np.ndarray, low: float, name: str) -> float:
