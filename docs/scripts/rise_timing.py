@@ -36,11 +36,12 @@ def rise(motion: Motion, fraction: float = 0.9) -> dict:
     target = height.min() + fraction * (height.max() - height.min())
     frame = int(np.argmax(height >= target))
     travel = np.linalg.norm(motion.qpos[frame, :2] - motion.qpos[0, :2])
+    tilt = pelvis_pitch(motion)
     return {
         "seconds_to_90_percent_rise": round(frame / motion.fps, 2),
         "pelvis_travel_m": round(float(travel), 2),
         "height_m": [round(float(height[0]), 2), round(float(height[frame]), 2)],
-        "pelvis_pitch_deg": [round(float(pelvis_pitch(motion)[0])), round(float(pelvis_pitch(motion).max()))],
+        "pelvis_pitch_deg": [round(float(tilt[0])), round(float(tilt.max()))],
     }
 
 

@@ -4,10 +4,10 @@ of 0), from the clip's first frame placed exactly on its seat.
 
 Twice: holding the first frame's targets for `--hold` control steps and then following the
 clip, and following it from the start. Every `--every` control steps: the root's height and the
-pelvis's forward pitch against the reference's, the left ankle's height, and which bodies touch
-the seat and the floor. A body that drops onto its seat and then lifts its feet while the
-reference keeps them planted shows where a tracking policy has to work before the clip even
-rises.
+pelvis's forward pitch against the targets' pose (the reference's, or `--toward`'s), the left
+ankle's height, and which bodies touch the seat and the floor. A body that drops onto its seat
+and then lifts its feet while the reference keeps them planted shows where a tracking policy has
+to work before the clip even rises.
 
     python docs/scripts/seated_settle.py RUN --motion CLIP.npz [--hold 15] [--steps 45]
     python docs/scripts/seated_settle.py RUN --motion CLIP.npz --toward OTHER.npz:FRAME
@@ -64,9 +64,9 @@ def settle(task, hold: int, steps: int, every: int, toward: np.ndarray | None = 
                 {
                     "step": step,
                     "root_height_m": round(float(data.qpos[2]), 3),
-                    "reference_root_height_m": round(float(target[2]), 3),
+                    "target_root_height_m": round(float(target[2]), 3),
                     "pelvis_pitch_deg": round(float(pitch(data.qpos[None, 3:7])[0])),
-                    "reference_pelvis_pitch_deg": round(float(pitch(target[None, 3:7])[0])),
+                    "target_pelvis_pitch_deg": round(float(pitch(target[None, 3:7])[0])),
                     "left_ankle_height_m": round(float(data.xpos[ankle, 2]), 3),
                     "touching": touching(model, data, seat),
                 }
